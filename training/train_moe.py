@@ -1,0 +1,175 @@
+"""Train the phase-manifold mixture-of-experts in-betweener.
+
+    python -m training.train_moe [--epochs 16] [--samples 600000] [--batch 512] [--lr 5e-4] [--seed 23456]
+    python -m training.train_moe --zero-phase          # the no-phase ablation (runs/moe_nophase)
+
+Needs ``python -m training.prepare`` and ``python -m training.train_pae``.
+Draws fresh random samples every epoch (training split, standard + mirrored,
+targets 1..60 frames ahead, 25 % cold starts, 30 % style dropout), z-scores
+with statistics computed once from the training split, and minimises the MSE
+of normalised outputs with AdamW (decoupled, normalised weight decay) under a
+cosine schedule.  Checkpoints every epoch to ``runs/<run>/checkpoint.pt`` and
+resumes from it; prints progress with an ETA; logs train and validation loss
+to ``runs/<run>/history.json``.  Deterministic for a fixed seed and thread count.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import queue
+import threading
+import time
+
+import numpy as np
+import torch
+
+from training.common import RUNS, Progress, prepared_dir, save_checkpoint, split_takes, write_json
+from training.moe import MoE, MoEConfig, n_parameters
+from training.prepare import load_prepared
+from training.samples import SampleBank, SampleConfig
+from training.train_pae import phases_dir
+
+CHUNK = 65536
+
+
+def load_banks():
+    takes = load_prepared(prepared_dir())
+    pdir = phases_dir()
+    phases = {}
+    for t in takes:
+        with np.load(pdir / f"{t['name']}.npz") as z:
+            phases[str(t["name"])] = {k: z[k] for k in z.files}
+    tr, va = split_takes([dict(t, name=str(t["name"])) for t in takes])
+    mk = lambda ts: SampleBank(ts, [phases[t["name"]] for t in ts])  # noqa: E731
+    return mk(tr), mk(va)
+
+
+def norm_stats(bank: SampleBank, scfg: SampleConfig, n: int = 200_000, seed: int = 1):
+    rng = np.random.default_rng(seed)
+    X, Y = bank.sample(rng, n, dataclasses.replace(scfg, style_dropout=0.0))
+    def ms(a):
+        m, s = a.mean(0, dtype=np.float64), a.std(0, dtype=np.float64)
+        s[s < 1e-5] = 1.0
+        return m.astype(np.float32), s.astype(np.float32)
+    return (*ms(X), *ms(Y))
+
+
+def chunks(bank, scfg, seed, epoch, n_samples):
+    """Yield (X, Y) chunks of one epoch from a background thread."""
+    q: queue.Queue = queue.Queue(maxsize=2)
+
+    def work():
+        rng = np.random.default_rng([seed, epoch])
+        left = n_samples
+        while left > 0:
+            m = min(CHUNK, left)
+            q.put(bank.sample(rng, m, scfg))
+            left -= m
+        q.put(None)
+
+    th = threading.Thread(target=work, daemon=True)
+    th.start()
+    while (item := q.get()) is not None:
+        yield item
+
+
+def lr_wd(args, progress: float, n_samples: int):
+    """Cosine schedule; decoupled weight decay normalised as in the reference (spec §7.4)."""
+    eta = 0.5 * (1 + math.cos(math.pi * min(progress, 1.0)))
+    lr = 1e-7 + (args.lr - 1e-7) * eta
+    wd = args.wd * eta * math.sqrt(args.batch / (n_samples * args.epochs))
+    return lr, wd
+
+
+@torch.no_grad()
+def evaluate(model, Xv, Yv):
+    model.eval()
+    tot = 0.0
+    for s in range(0, len(Xv), 4096):
+        x, y = Xv[s:s + 4096], Yv[s:s + 4096]
+        yn, _ = model.forward_normalised((x - model.x_mean) / model.x_std)
+        tot += ((yn - (y - model.y_mean) / model.y_std) ** 2).mean().item() * len(x)
+    model.train()
+    return tot / len(Xv)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--epochs", type=int, default=16)
+    ap.add_argument("--samples", type=int, default=600_000, help="samples per epoch")
+    ap.add_argument("--batch", type=int, default=512)
+    ap.add_argument("--lr", type=float, default=5e-4)
+    ap.add_argument("--wd", type=float, default=1e-4)
+    ap.add_argument("--experts", type=int, default=8)
+    ap.add_argument("--hidden", type=int, default=512)
+    ap.add_argument("--seed", type=int, default=23456)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--zero-phase", action="store_true", help="no-phase ablation: gating input zeroed")
+    ap.add_argument("--run", default=None, help="run name (default moe or moe_nophase)")
+    a = ap.parse_args(argv)
+    run = a.run or ("moe_nophase" if a.zero_phase else "moe")
+    rdir = RUNS / run
+    ckpt = rdir / "checkpoint.pt"
+    torch.manual_seed(a.seed)
+    torch.set_num_threads(a.threads)
+    t0 = time.time()
+    bank, vbank = load_banks()
+    scfg = SampleConfig(zero_phase=a.zero_phase)
+    print(f"{run}: {bank.n_frames} training frames, {vbank.n_frames} validation frames "
+          f"(with mirrors), loaded in {time.time() - t0:.0f} s", flush=True)
+    mcfg = MoEConfig(experts=a.experts, hidden=a.hidden, zero_gating=a.zero_phase)
+    model = MoE(mcfg)
+    opt = torch.optim.AdamW(model.parameters(), lr=a.lr, weight_decay=0.0)
+    epoch, history = 0, {"train": [], "val": [], "val_cold": [], "epoch_s": []}
+    if ckpt.exists():
+        st = torch.load(ckpt, weights_only=False)
+        model.load_state_dict(st["model"]); opt.load_state_dict(st["opt"])
+        epoch, history = st["epoch"], st["history"]
+        print(f"{run}: resumed at epoch {epoch}", flush=True)
+    else:
+        model.set_normalisation(*norm_stats(bank, scfg))
+    print(f"{run}: {n_parameters(model)} parameters, {a.epochs} epochs x {a.samples} samples", flush=True)
+    vrng = np.random.default_rng(7)
+    Xv, Yv = (torch.from_numpy(v) for v in vbank.sample(vrng, 16384, dataclasses.replace(scfg, cold_share=0.0)))
+    Xc, Yc = (torch.from_numpy(v) for v in vbank.sample(vrng, 8192, dataclasses.replace(scfg, cold_share=1.0)))
+    steps = a.samples // a.batch
+    prog = Progress(run, a.epochs * steps, every=30)
+    while epoch < a.epochs:
+        te = time.time()
+        losses, step = [], 0
+        for X, Y in chunks(bank, scfg, a.seed, epoch, steps * a.batch):
+            X, Y = torch.from_numpy(X), torch.from_numpy(Y)
+            perm = torch.randperm(len(X))
+            for s in range(0, len(X) - a.batch + 1, a.batch):
+                idx = perm[s:s + a.batch]
+                lr, wd = lr_wd(a, (epoch + step / steps) / a.epochs, a.samples)
+                for gp in opt.param_groups:
+                    gp["lr"], gp["weight_decay"] = lr, wd / lr
+                xn = (X[idx] - model.x_mean) / model.x_std
+                yn = (Y[idx] - model.y_mean) / model.y_std
+                out, _ = model.forward_normalised(xn)
+                loss = torch.mean((out - yn) ** 2)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                losses.append(loss.item())
+                step += 1
+                prog.update(epoch * steps + step, f"epoch {epoch + 1} loss {np.mean(losses[-100:]):.4f} lr {lr:.2e}")
+        epoch += 1
+        history["train"].append(float(np.mean(losses)))
+        history["val"].append(evaluate(model, Xv, Yv))
+        history["val_cold"].append(evaluate(model, Xc, Yc))
+        history["epoch_s"].append(time.time() - te)
+        save_checkpoint(ckpt, {"model": model.state_dict(), "opt": opt.state_dict(), "epoch": epoch,
+                               "history": history, "moe_config": dataclasses.asdict(mcfg),
+                               "sample_config": dataclasses.asdict(scfg), "args": vars(a)})
+        write_json(rdir / "history.json", history)
+        print(f"{run}: epoch {epoch}/{a.epochs} train {history['train'][-1]:.4f} val {history['val'][-1]:.4f} "
+              f"val_cold {history['val_cold'][-1]:.4f} ({history['epoch_s'][-1]:.0f} s, checkpoint saved)", flush=True)
+    print(f"{run}: done, {time.time() - t0:.0f} s total")
+
+
+if __name__ == "__main__":
+    main()
