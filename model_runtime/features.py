@@ -103,8 +103,9 @@ Z_AXIS = np.array([0.0, 0.0, 1.0])
 
 def axes(rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """World rotations (..., 4) -> forward (local +Z) and up (local +Y) axes (..., 3)."""
-    return quat.rotate(rot, np.broadcast_to(Z_AXIS, rot.shape[:-1] + (3,))), \
-        quat.rotate(rot, np.broadcast_to(Y_AXIS, rot.shape[:-1] + (3,)))
+    shape = rot.shape[:-1] + (3,)
+    return (quat.rotate(rot, np.broadcast_to(Z_AXIS.astype(rot.dtype), shape)),
+            quat.rotate(rot, np.broadcast_to(Y_AXIS.astype(rot.dtype), shape)))
 
 
 def to_local_pt(frame_pos, frame_rot, p):

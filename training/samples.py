@@ -17,7 +17,7 @@ from model_runtime import features as FT
 from model_runtime import quat
 from model_runtime.styles import STYLES, style_vector
 
-Z = np.array([0.0, 0.0, 1.0])
+Z = np.array([0.0, 0.0, 1.0], dtype=np.float32)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -38,8 +38,8 @@ class SampleBank:
         for t, ph in zip(takes, phases):
             for p in ("std_", "mir_"):
                 for k in keys:
-                    cols[k].append(t[p + k].astype(np.float64))
-                cols["phase"].append(ph[p + "phase"].astype(np.float64))
+                    cols[k].append(t[p + k].astype(np.float32))
+                cols["phase"].append(ph[p + "phase"].astype(np.float32))
                 lens.append(len(t[p + "world_pos"]))
                 st = str(t["style"])
                 styles.append(style_vector(st if st else None))

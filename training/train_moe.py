@@ -165,6 +165,7 @@ def main(argv=None):
         save_checkpoint(ckpt, {"model": model.state_dict(), "opt": opt.state_dict(), "epoch": epoch,
                                "history": history, "moe_config": dataclasses.asdict(mcfg),
                                "sample_config": dataclasses.asdict(scfg), "args": vars(a)})
+        torch.save(model.state_dict(), rdir / f"epoch{epoch:03d}.pt")   # for equal-budget ablation comparisons
         write_json(rdir / "history.json", history)
         print(f"{run}: epoch {epoch}/{a.epochs} train {history['train'][-1]:.4f} val {history['val'][-1]:.4f} "
               f"val_cold {history['val_cold'][-1]:.4f} ({history['epoch_s'][-1]:.0f} s, checkpoint saved)", flush=True)

@@ -1,0 +1,218 @@
+"""bpy side of retargeting: an armature's rest data, its rig map (stored on the armature), curve paths.
+
+    read_rig_rest(obj, bone_names=None) -> retarget.RigRest       # rest matrices + object matrix_world
+    read_pose_matrices(obj, frames, bone_names=None) -> (F, B, 4, 4)   # evaluated PoseBone.matrix (frame_set)
+    apply_pose_matrices(obj, pose (B, 4, 4), bone_names=None)     # set matrix_basis of all bones (preview/tests)
+    load_rig_map(obj) -> rigs.RigMap | None                        # what is stored on obj.data
+    store_rig_map(obj, rig_map)                                    # writes obj.data.phasebetween_rig
+    ensure_rig_map(obj) -> rigs.RigMap                             # stored map, or auto-detect + store
+    make_retargeter(obj, bone_names=None) -> retarget.Retargeter   # ensure_rig_map + read_rig_rest
+    curve_world_points(curve_obj, depsgraph=None) -> (P, 3)        # world space, Blender units, Z up
+
+The rig map lives on the Armature data block (``Armature.phasebetween_rig``: a preset name and one
+(joint, bone) item per canonical joint), so it is saved in the .blend and shared by objects that share
+the armature. Register with :data:`RIG_CLASSES` / :func:`register` (property groups first).
+"""
+from __future__ import annotations
+
+import bpy
+import numpy as np
+from mathutils import Matrix
+
+from .runtime_bridge import InputError, runtime_module
+
+retarget = runtime_module("retarget")
+rigs = runtime_module("rigs")
+SKELETON = runtime_module("skeleton").SKELETON
+
+CURVE_SAMPLES_PER_SEGMENT = 64
+
+
+# ------------------------------------------------------------------ rest and poses
+def _bones_in_order(obj, bone_names):
+    if obj is None or obj.type != "ARMATURE":
+        raise InputError("Select an armature object (the character to in-between).")
+    if bone_names is None:
+        return list(obj.pose.bones)
+    try:
+        return [obj.pose.bones[n] for n in bone_names]
+    except KeyError as exc:
+        raise InputError(f"Armature '{obj.name}' has no bone {exc}; re-read the rig.") from None
+
+
+def read_rig_rest(obj, bone_names=None, update: bool = True) -> "retarget.RigRest":
+    """Armature object -> RigRest (bones in ``bone_names`` order, default ``obj.pose.bones`` order).
+
+    update: refresh ``matrix_world`` first (it is stale after a Python edit until a depsgraph update).
+    """
+    pbs = _bones_in_order(obj, bone_names)
+    if update:
+        bpy.context.view_layer.update()
+    names = tuple(pb.name for pb in pbs)
+    index = {n: i for i, n in enumerate(names)}
+    parents = []
+    for pb in pbs:
+        if pb.parent is not None and pb.parent.name not in index:
+            raise InputError(f"Bone '{pb.name}' has parent '{pb.parent.name}' outside the bones read.")
+        parents.append(index[pb.parent.name] if pb.parent is not None else -1)
+    rest = np.array([np.array(pb.bone.matrix_local, dtype=np.float64) for pb in pbs])
+    connected = tuple(bool(pb.bone.use_connect) for pb in pbs)
+    return retarget.RigRest(names, tuple(parents), rest, np.array(obj.matrix_world, dtype=np.float64), connected)
+
+
+def read_pose_matrices(obj, frames, bone_names=None) -> np.ndarray:
+    """Evaluated armature-space pose (constraints, drivers, NLA included) at scene frames -> (F, B, 4, 4).
+
+    Uses ``scene.frame_set`` (fractional frames as subframes) and restores the current frame.
+    """
+    pbs = _bones_in_order(obj, bone_names)
+    scene = bpy.context.scene
+    keep = (scene.frame_current, scene.frame_subframe)
+    all_names = [pb.name for pb in obj.pose.bones]
+    pick = [all_names.index(pb.name) for pb in pbs]
+    buf = np.empty(len(all_names) * 16, np.float32)
+    out = np.empty((len(frames), len(pbs), 4, 4))
+    try:
+        for i, f in enumerate(frames):
+            whole = int(np.floor(f))
+            scene.frame_set(whole, subframe=float(f) - whole)
+            obj.pose.bones.foreach_get("matrix", buf)
+            out[i] = buf.reshape(-1, 4, 4).transpose(0, 2, 1)[pick]   # memory is column-major
+    finally:
+        scene.frame_set(keep[0], subframe=keep[1])
+    return out
+
+
+def apply_pose_matrices(obj, pose: np.ndarray, bone_names=None) -> None:
+    """Set every bone's channels so the armature-space pose is ``pose`` (B, 4, 4); no keys are made."""
+    rest = read_rig_rest(obj, bone_names, update=False)
+    basis = retarget.basis_from_pose(rest, np.asarray(pose, dtype=np.float64)[None])[0]
+    for pb, m in zip(_bones_in_order(obj, bone_names), basis):
+        pb.matrix_basis = Matrix(m.tolist())
+    bpy.context.view_layer.update()
+
+
+# ------------------------------------------------------------------ rig map storage
+class PHASEBETWEEN_PG_rig_joint(bpy.types.PropertyGroup):
+    joint: bpy.props.StringProperty(name="Joint", description="Canonical joint of the model's skeleton")
+    bone: bpy.props.StringProperty(name="Bone", description="Bone of this armature that plays the joint (empty: none)")
+
+
+class PHASEBETWEEN_PG_rig_map(bpy.types.PropertyGroup):
+    preset: bpy.props.StringProperty(name="Rig Preset", description="Rig family the map came from, or 'custom'")
+    joints: bpy.props.CollectionProperty(type=PHASEBETWEEN_PG_rig_joint)
+
+
+RIG_CLASSES = (PHASEBETWEEN_PG_rig_joint, PHASEBETWEEN_PG_rig_map)
+"""Register in this order, before anything pointing at them."""
+
+
+def register() -> None:
+    for cls in RIG_CLASSES:
+        bpy.utils.register_class(cls)
+    bpy.types.Armature.phasebetween_rig = bpy.props.PointerProperty(type=PHASEBETWEEN_PG_rig_map)
+
+
+def unregister() -> None:
+    del bpy.types.Armature.phasebetween_rig
+    for cls in reversed(RIG_CLASSES):
+        bpy.utils.unregister_class(cls)
+
+
+def _armature(obj):
+    if obj is None or obj.type != "ARMATURE":
+        raise InputError("Select an armature object (the character to in-between).")
+    return obj.data
+
+
+def load_rig_map(obj) -> "rigs.RigMap | None":
+    """The rig map stored on the armature, or None when none was stored."""
+    store = _armature(obj).phasebetween_rig
+    if not store.preset:
+        return None
+    bones = {it.joint: (it.bone or None) for it in store.joints if it.joint in SKELETON.names}
+    return rigs.RigMap(store.preset, bones)
+
+
+def store_rig_map(obj, rig_map: "rigs.RigMap") -> None:
+    """Write the rig map on the armature (one item per canonical joint, in skeleton order)."""
+    store = _armature(obj).phasebetween_rig
+    store.joints.clear()
+    for joint in SKELETON.names:
+        item = store.joints.add()
+        item.joint = joint
+        item.bone = rig_map.bones[joint] or ""
+    store.preset = rig_map.preset
+
+
+def detect_rig_map(obj) -> "rigs.RigMap":
+    return rigs.detect([b.name for b in _armature(obj).bones])
+
+
+def ensure_rig_map(obj) -> "rigs.RigMap":
+    """The stored map; when none is stored, auto-detect from the bone names and store it."""
+    found = load_rig_map(obj)
+    if found is None:
+        found = detect_rig_map(obj)
+        store_rig_map(obj, found)
+    return found
+
+
+def make_retargeter(obj, bone_names=None) -> "retarget.Retargeter":
+    """A Retargeter for the armature (stored/auto-detected map, current rest and object transform)."""
+    rig_map = ensure_rig_map(obj)
+    if rig_map.missing_required:
+        raise InputError(
+            f"Armature '{obj.name}': no bone found for {', '.join(rig_map.missing_required)} "
+            f"(preset '{rig_map.preset}'). Pick the bones in the PhaseBetween panel (Rig).")
+    return retarget.Retargeter(rig_map, read_rig_rest(obj, bone_names))
+
+
+# ------------------------------------------------------------------ curves
+def _bezier(spline, per_segment: int) -> np.ndarray:
+    pts = list(spline.bezier_points)
+    pairs = list(zip(pts[:-1], pts[1:])) + ([(pts[-1], pts[0])] if spline.use_cyclic_u else [])
+    if not pairs:
+        raise InputError("The path curve needs at least two points.")
+    P = np.array([[a.co, a.handle_right, b.handle_left, b.co] for a, b in pairs], np.float64)  # (S, 4, 3)
+    t = np.linspace(0.0, 1.0, per_segment + 1)[:-1, None]
+    u = 1.0 - t
+    seg = u**3 * P[:, None, 0] + 3 * u * u * t * P[:, None, 1] + 3 * u * t * t * P[:, None, 2] + t**3 * P[:, None, 3]
+    return np.concatenate([seg.reshape(-1, 3), P[-1:, 3]])
+
+
+def _evaluated_polyline(obj, depsgraph) -> np.ndarray:
+    ev = obj.evaluated_get(depsgraph or bpy.context.evaluated_depsgraph_get())
+    mesh = ev.to_mesh()
+    try:
+        if len(mesh.polygons):
+            raise InputError(f"Path '{obj.name}' has a bevel or extrusion: turn them off or use a Bezier curve.")
+        co = np.empty(3 * len(mesh.vertices))
+        mesh.vertices.foreach_get("co", co)
+    finally:
+        ev.to_mesh_clear()
+    return co.reshape(-1, 3)
+
+
+def curve_world_points(obj, depsgraph=None, per_segment: int = CURVE_SAMPLES_PER_SEGMENT) -> np.ndarray:
+    """Curve object -> (P, 3) dense points along its first spline, world space (Blender units, Z up).
+
+    Bezier splines are evaluated exactly (cubic segments); poly splines use their points; NURBS
+    splines use the evaluated curve (bevel/extrude must be off).  Feed the result to
+    ``Retargeter.points_to_canonical`` and ``model_runtime.path.fit_path``.
+    """
+    if obj is None or obj.type != "CURVE" or not obj.data.splines:
+        raise InputError(f"Path '{getattr(obj, 'name', obj)}' is not a curve with a spline: pick a Bezier or NURBS curve.")
+    spline = obj.data.splines[0]
+    if spline.type == "BEZIER":
+        local = _bezier(spline, per_segment)
+    elif spline.type == "POLY":
+        local = np.array([p.co[:3] for p in spline.points], np.float64)
+        if spline.use_cyclic_u and len(local):
+            local = np.concatenate([local, local[:1]])
+    else:
+        local = _evaluated_polyline(obj, depsgraph)
+    if len(local) < 2:
+        raise InputError(f"Path '{obj.name}' has fewer than two points.")
+    M = np.array(obj.matrix_world, dtype=np.float64)
+    return local @ M[:3, :3].T + M[:3, 3]
