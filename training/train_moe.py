@@ -18,8 +18,6 @@ import argparse
 import dataclasses
 import json
 import math
-import queue
-import threading
 import time
 
 import numpy as np
@@ -57,22 +55,17 @@ def norm_stats(bank: SampleBank, scfg: SampleConfig, n: int = 200_000, seed: int
 
 
 def chunks(bank, scfg, seed, epoch, n_samples):
-    """Yield (X, Y) chunks of one epoch from a background thread."""
-    q: queue.Queue = queue.Queue(maxsize=2)
+    """Yield (X, Y) chunks of one epoch.
 
-    def work():
-        rng = np.random.default_rng([seed, epoch])
-        left = n_samples
-        while left > 0:
-            m = min(CHUNK, left)
-            q.put(bank.sample(rng, m, scfg))
-            left -= m
-        q.put(None)
-
-    th = threading.Thread(target=work, daemon=True)
-    th.start()
-    while (item := q.get()) is not None:
-        yield item
+    Generated in the training thread on purpose: a background thread would hold the
+    GIL between numpy calls and stall every torch op dispatch (measured 4x slower).
+    """
+    rng = np.random.default_rng([seed, epoch])
+    left = n_samples
+    while left > 0:
+        m = min(CHUNK, left)
+        yield bank.sample(rng, m, scfg)
+        left -= m
 
 
 def lr_wd(args, progress: float, n_samples: int):

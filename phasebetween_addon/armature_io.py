@@ -1,0 +1,178 @@
+"""bpy -> numpy: the armature's bones and rest pose, its channels evaluated from the action, the canonical poses.
+
+Poses are read by evaluating the action's F-curves (``FCurve.evaluate``, which
+includes F-curve modifiers) and doing Blender's forward kinematics in numpy
+(rig_math). The scene frame is never changed, so reading is deterministic and
+reads exactly the animator's keys; constraints, drivers and NLA strips are not
+part of it (bones driven by them are in-betweened from their own keys).
+
+A channel without an F-curve holds the bone's current property value, as in
+Blender. Pose matrices are armature space; ``model_runtime.retarget`` maps them
+to canonical poses with the object's world matrix (at the current frame).
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import bpy
+import numpy as np
+
+from . import rig_io, rig_math
+from .runtime_bridge import skeleton
+
+retarget = rig_io.retarget
+
+EULER_MODES = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
+
+
+def rotation_property(mode: str) -> tuple[str, int]:
+    """Blender rotation mode -> (pose-bone property that holds it, number of channels)."""
+    if mode == "QUATERNION":
+        return "rotation_quaternion", 4
+    if mode == "AXIS_ANGLE":
+        return "rotation_axis_angle", 4
+    return "rotation_euler", 3
+
+
+def bone_data_path(bone_name: str, prop: str) -> str:
+    return f'pose.bones["{bpy.utils.escape_identifier(bone_name)}"].{prop}'
+
+
+@dataclasses.dataclass(frozen=True)
+class Rig:
+    """An armature's bones in parent-first order and its rest pose."""
+
+    names: tuple[str, ...]
+    parents: tuple[int, ...]
+    rest: np.ndarray          # (B, 4, 4) Bone.matrix_local, armature space
+    rest_data: object         # the runtime's RigRest (same bone order, with the object's matrix_world)
+    connected: np.ndarray     # (B,) bool: location channels ignored
+    rotation_modes: tuple[str, ...]
+    static: dict              # (bone, prop) -> current property values (used where no F-curve exists)
+    unusual_flags: tuple[str, ...]  # bones whose inherit/local-location flags rig_math does not model
+
+
+def describe_rig(obj) -> Rig:
+    """Armature object -> Rig (bones sorted parents first)."""
+    pose_bones = list(obj.pose.bones)
+    depth = {}
+    for pb in pose_bones:
+        d, p = 0, pb.parent
+        while p is not None:
+            d, p = d + 1, p.parent
+        depth[pb.name] = d
+    pose_bones.sort(key=lambda pb: depth[pb.name])  # stable: keeps Blender's order within a depth
+    names = tuple(pb.name for pb in pose_bones)
+    index = {n: i for i, n in enumerate(names)}
+    parents = tuple(index[pb.parent.name] if pb.parent else -1 for pb in pose_bones)
+    rest = np.array([np.array(pb.bone.matrix_local, dtype=np.float64) for pb in pose_bones])
+    static = {}
+    for pb in pose_bones:
+        for prop in ("location", "scale", "rotation_quaternion", "rotation_euler", "rotation_axis_angle"):
+            static[(pb.name, prop)] = np.array(getattr(pb, prop), dtype=np.float64)
+    unusual = tuple(
+        pb.name for pb in pose_bones
+        if not pb.bone.use_inherit_rotation or pb.bone.inherit_scale != "FULL" or not pb.bone.use_local_location
+    )
+    return Rig(
+        names=names,
+        parents=parents,
+        rest=rest,
+        rest_data=rig_io.read_rig_rest(obj, names),
+        connected=np.array([pb.bone.use_connect for pb in pose_bones]),
+        rotation_modes=tuple(pb.rotation_mode for pb in pose_bones),
+        static=static,
+        unusual_flags=unusual,
+    )
+
+
+def fcurve_table(channelbag) -> dict:
+    """(data_path, array_index) -> FCurve for every curve of the channelbag."""
+    return {(fc.data_path, fc.array_index): fc for fc in channelbag.fcurves}
+
+
+def evaluate_property(fcurves: dict, rig: Rig, bone: int, prop: str, size: int, frames: np.ndarray) -> np.ndarray:
+    """One pose-bone property at scene frames (F,) -> (F, size), from its F-curves or its static value."""
+    name = rig.names[bone]
+    path = bone_data_path(name, prop)
+    out = np.repeat(rig.static[(name, prop)][None, :size], len(frames), axis=0)
+    for i in range(size):
+        fc = fcurves.get((path, i))
+        if fc is not None:
+            out[:, i] = [fc.evaluate(f) for f in frames]
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class Channels:
+    """Every bone's channels at F frames."""
+
+    frames: np.ndarray      # (F,) scene frames
+    location: np.ndarray    # (F, B, 3)
+    rotation: list          # B arrays (F, 3|4), in each bone's rotation mode
+    scale: np.ndarray       # (F, B, 3)
+
+
+def evaluate_channels(fcurves: dict, rig: Rig, frames, skip_rotation=()) -> Channels:
+    """Every bone's channels at scene frames (F,); bones in ``skip_rotation`` get their static rotation
+    instead (cheaper, for rotations about to be replaced)."""
+    frames = np.asarray(frames, dtype=np.float64)
+    n_bones = len(rig.names)
+    location = np.stack([evaluate_property(fcurves, rig, b, "location", 3, frames) for b in range(n_bones)], 1)
+    scale = np.stack([evaluate_property(fcurves, rig, b, "scale", 3, frames) for b in range(n_bones)], 1)
+    rotation = []
+    for b in range(n_bones):
+        prop, size = rotation_property(rig.rotation_modes[b])
+        if b in skip_rotation:
+            rotation.append(np.repeat(rig.static[(rig.names[b], prop)][None, :size], len(frames), axis=0))
+        else:
+            rotation.append(evaluate_property(fcurves, rig, b, prop, size, frames))
+    return Channels(frames, location, rotation, scale)
+
+
+def basis_matrices(rig: Rig, channels: Channels) -> np.ndarray:
+    """Channels -> basis matrices (F, B, 4, 4); connected bones ignore their location, as in Blender."""
+    rot = np.stack([rig_math.rotation_matrix(r, m) for r, m in zip(channels.rotation, rig.rotation_modes)], 1)
+    location = np.where(rig.connected[None, :, None], 0.0, channels.location)
+    return rig_math.compose_basis(location, rot, channels.scale)
+
+
+def armature_pose(rig: Rig, channels: Channels) -> np.ndarray:
+    """Channels -> armature-space pose matrices (F, B, 4, 4) (what PoseBone.matrix shows without constraints)."""
+    return retarget.pose_from_basis(rig.rest_data, basis_matrices(rig, channels))
+
+
+def retargeter_for(obj, rig: Rig):
+    """The runtime's Retargeter: the rig map stored on the armature, else auto-detected (not stored).
+
+    Raises InputError (required joints unmapped, ...) with a message naming the joints.
+    """
+    rig_map = rig_io.load_rig_map(obj) or rig_io.detect_rig_map(obj)
+    if rig_map.missing_required:
+        raise rig_io.InputError(
+            f"Armature '{obj.name}': no bone is mapped to {', '.join(rig_map.missing_required)} "
+            f"(rig preset '{rig_map.preset}'). Pick the bones in the PhaseBetween panel (Rig) and try again."
+        )
+    return retarget.Retargeter(rig_map, rig.rest_data)
+
+
+def read_canonical_poses(fcurves: dict, rig: Rig, retargeter, frames):
+    """The action's pose at scene frames (F,) -> canonical local rotations (F, J, 4), Hips positions (F, 3) m."""
+    return retargeter.to_canonical(armature_pose(rig, evaluate_channels(fcurves, rig, frames)))
+
+
+def channels_from_canonical(fcurves: dict, rig: Rig, retargeter, frames, local_rot, hips_pos):
+    """Canonical frames -> the mapped bones' new channels at scene frames (F,).
+
+    Every other channel keeps what the action evaluates to there (the reference pose).
+    Returns basis rotations (F, B, 3, 3) and locations (F, B, 3) of all bones.
+    """
+    reference = armature_pose(rig, evaluate_channels(fcurves, rig, frames, skip_rotation=set(retargeter.mapped_bones)))
+    target = retargeter.from_canonical(local_rot, hips_pos, reference)
+    basis = retarget.basis_from_pose(rig.rest_data, target)
+    rot = basis[..., :3, :3] / np.maximum(np.linalg.norm(basis[..., :3, :3], axis=-2, keepdims=True), 1e-12)
+    return retarget.orthonormal(rot), basis[..., :3, 3]
+
+
+def hips_bone(retargeter) -> int:
+    return int(retargeter.bone_of_joint[skeleton.HIPS])

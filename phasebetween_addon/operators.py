@@ -1,0 +1,135 @@
+"""PHASEBETWEEN_OT_*: turn properties into settings, call the pipeline, report."""
+from __future__ import annotations
+
+import traceback
+
+import bpy
+
+from . import pipeline, preferences, rig_io, runtime_bridge
+from .runtime_bridge import PhaseBetweenError
+
+
+def settings_for(obj, context, model_path: str = "") -> pipeline.InbetweenSettings:
+    """The object's PropertyGroup (+ add-on preferences) -> plain settings."""
+    prefs = preferences.addon_preferences(context)
+    model = model_path or (bpy.path.abspath(prefs.model_path) if prefs and prefs.model_path else "")
+    threads = prefs.threads if prefs else 2
+    props = getattr(obj, "phasebetween", None) if obj is not None else None
+    if props is None:
+        return pipeline.InbetweenSettings(model_path=model or None, threads=threads)
+    return pipeline.InbetweenSettings(
+        style=props.style or "AUTO",
+        tau=float(props.tau),
+        path_object=props.path.name if props.path else None,
+        foot_ik=bool(props.foot_ik),
+        model_path=model or None,
+        threads=threads,
+    )
+
+
+class Progress:
+    """Progress bar + status text for the runtime's callback; does nothing harmful headless."""
+
+    def __init__(self, context):
+        self.wm = context.window_manager
+        self.workspace = getattr(context, "workspace", None)
+        self.started = False
+        self.shown = -1
+
+    def update(self, done: int, total: int) -> None:
+        if not self.started:
+            self.wm.progress_begin(0, max(total, 1))
+            self.started = True
+        percent = 100 * done // max(total, 1)
+        if percent // 5 == self.shown // 5 and done != total:
+            return  # redrawing the status bar every step costs more than the step
+        self.shown = percent
+        self.wm.progress_update(done)
+        if self.workspace is not None:
+            self.workspace.status_text_set(f"PhaseBetween: in-betweening {percent}%")
+
+    def end(self) -> None:
+        if self.started:
+            self.wm.progress_end()
+        if self.workspace is not None:
+            self.workspace.status_text_set(None)
+
+
+class PHASEBETWEEN_OT_inbetween(bpy.types.Operator):
+    """Fill the gaps between the selected keyframes (or around the current frame) with generated motion"""
+
+    bl_idname = "phasebetween.inbetween"
+    bl_label = "In-between"
+    bl_options = {"REGISTER", "UNDO"}
+
+    model_path: bpy.props.StringProperty(
+        name="Model File", description="ONNX model to use for this call (empty: preferences / shipped model)",
+        subtype="FILE_PATH", default="", options={"SKIP_SAVE", "HIDDEN"},
+    )
+
+    def execute(self, context):
+        obj = context.active_object
+        if obj is not None and obj.mode == "EDIT":
+            self.report({"ERROR"}, "Leave Edit Mode first: in-betweening works in Pose or Object Mode.")
+            return {"CANCELLED"}
+        progress = Progress(context)
+        try:
+            summary = pipeline.inbetween(
+                obj, context.scene, settings_for(obj, context, self.model_path),
+                progress=progress.update, depsgraph=context.evaluated_depsgraph_get(),
+            )
+        except PhaseBetweenError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        except Exception as exc:  # a bug: say so instead of a bare traceback in the UI
+            traceback.print_exc()
+            self.report({"ERROR"}, f"PhaseBetween failed unexpectedly ({type(exc).__name__}: {exc}); see the console.")
+            return {"CANCELLED"}
+        finally:
+            progress.end()
+        context.scene.frame_set(context.scene.frame_current, subframe=context.scene.frame_subframe)
+        for warning in summary.warnings:
+            self.report({"WARNING"}, warning)
+        self.report({"INFO"}, summary.message())
+        return {"FINISHED"}
+
+
+class PHASEBETWEEN_OT_reload_model(bpy.types.Operator):
+    """Load the model file again (after replacing it, or to retry after an error)"""
+
+    bl_idname = "phasebetween.reload_model"
+    bl_label = "Reload Model"
+
+    def execute(self, context):
+        settings = settings_for(context.active_object, context)
+        runtime_bridge.forget_model()
+        try:
+            model = runtime_bridge.load_inbetweener(settings.model_path, settings.threads)
+        except PhaseBetweenError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"Loaded {model.info.get('name', 'model')}")
+        return {"FINISHED"}
+
+
+class PHASEBETWEEN_OT_detect_rig(bpy.types.Operator):
+    """Map the model's joints to this armature's bones from their names (stored on the armature, editable)"""
+
+    bl_idname = "phasebetween.detect_rig"
+    bl_label = "Detect Rig"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        obj = context.active_object
+        try:
+            rig_map = rig_io.detect_rig_map(obj)
+        except PhaseBetweenError as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        rig_io.store_rig_map(obj, rig_map)
+        missing = rig_map.missing_required
+        if missing:
+            self.report({"WARNING"}, f"Preset '{rig_map.preset}': pick bones for {', '.join(missing)}")
+        else:
+            self.report({"INFO"}, f"Rig mapped with preset '{rig_map.preset}'")
+        return {"FINISHED"}

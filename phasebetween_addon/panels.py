@@ -1,0 +1,90 @@
+"""PHASEBETWEEN_PT_*: the 3D View sidebar tab and the Key menu entries; drawing only."""
+from __future__ import annotations
+
+import bpy
+
+from . import operators, rig_io, runtime_bridge
+
+
+def _draw_model(layout, context) -> None:
+    settings = operators.settings_for(context.active_object, context)
+    model, error = runtime_bridge.model_status(settings.model_path, settings.threads)
+    box = layout.box()
+    if model is None:
+        box.label(text="Model unavailable", icon="ERROR")
+        for line in _wrap(error or "", 40):
+            box.label(text=line)
+    else:
+        box.label(text=str(model.info.get("name", "PhaseBetween model")), icon="ARMATURE_DATA")
+        box.label(text=str(model.info.get("licence", "")))
+    box.operator("phasebetween.reload_model", icon="FILE_REFRESH")
+
+
+def _wrap(text: str, width: int) -> list[str]:
+    lines, line = [], ""
+    for word in text.split():
+        if line and len(line) + 1 + len(word) > width:
+            lines.append(line)
+            line = word
+        else:
+            line = f"{line} {word}".strip()
+    return lines + ([line] if line else [])
+
+
+class PHASEBETWEEN_PT_main(bpy.types.Panel):
+    bl_label = "PhaseBetween"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "PhaseBetween"
+
+    def draw(self, context):
+        layout = self.layout
+        obj = context.active_object
+        if obj is None or obj.type != "ARMATURE":
+            layout.label(text="Select an armature", icon="INFO")
+        else:
+            props = obj.phasebetween
+            col = layout.column()
+            col.prop(props, "style")
+            col.prop(props, "tau", slider=True)
+            col.prop(props, "path")
+            col.prop(props, "foot_ik")
+            col.separator()
+            col.operator("phasebetween.inbetween", icon="IPO_BEZIER")
+        _draw_model(layout, context)
+
+
+class PHASEBETWEEN_PT_rig(bpy.types.Panel):
+    bl_label = "Rig"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "PhaseBetween"
+    bl_parent_id = "PHASEBETWEEN_PT_main"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    @classmethod
+    def poll(cls, context):
+        return context.active_object is not None and context.active_object.type == "ARMATURE"
+
+    def draw(self, context):
+        obj = context.active_object
+        store = obj.data.phasebetween_rig
+        layout = self.layout
+        if not store.preset:
+            detected = rig_io.detect_rig_map(obj)
+            layout.label(text=f"Auto-detected: {detected.preset}", icon="INFO")
+            if detected.missing_required:
+                layout.label(text="Missing: " + ", ".join(detected.missing_required), icon="ERROR")
+            layout.operator("phasebetween.detect_rig", text="Store and Edit")
+            return
+        layout.label(text=f"Preset: {store.preset}")
+        layout.operator("phasebetween.detect_rig", icon="VIEWZOOM")
+        col = layout.column(align=True)
+        for item in store.joints:
+            col.prop_search(item, "bone", obj.data, "bones", text=item.joint)
+
+
+def draw_key_menu(self, _context):
+    """Appended to the Dope Sheet and Graph Editor Key menus."""
+    self.layout.separator()
+    self.layout.operator("phasebetween.inbetween", text="In-between (PhaseBetween)")

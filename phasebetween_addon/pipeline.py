@@ -1,0 +1,217 @@
+"""The one bpy-side orchestration: read once -> runtime once -> write once.
+
+``inbetween(obj, scene, settings)`` fills the gaps of an armature's action and
+returns a summary; it raises ``PhaseBetweenError`` (runtime errors, or
+InputError for refusals) *before* anything is changed. Only operators.py and
+bake_cli.py turn those into reports / exit codes.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import numpy as np
+
+from . import armature_io, fcurve_io, gaps, path_sampling, rig_io, rotation_channels
+from .runtime_bridge import GapRequest, InputError, load_inbetweener, skeleton
+
+HISTORY_S = 1.0
+"""Motion before the start key handed to the model where the action has it (seconds)."""
+PATH_SAMPLES = 64
+
+
+@dataclasses.dataclass(frozen=True)
+class InbetweenSettings:
+    """Everything the fill needs besides the scene: plain values, no bpy objects."""
+
+    style: str = "AUTO"
+    tau: float = 0.5
+    path_object: str | None = None
+    foot_ik: bool = True
+    model_path: str | None = None        # None = the shipped model
+    threads: int = 2
+    frame_range: tuple[float, float] | None = None  # (lo, hi): every gap between keys in it; None: the selection
+
+
+@dataclasses.dataclass(frozen=True)
+class InbetweenSummary:
+    gaps: tuple[tuple[float, float], ...]
+    n_frames: int       # generated frames, all gaps
+    n_curves: int       # F-curves written
+    warnings: tuple[str, ...]
+
+    def message(self) -> str:
+        spans = ", ".join(f"{a:g}-{b:g}" for a, b in self.gaps)
+        return f"In-betweened {len(self.gaps)} gap(s) ({spans}): {self.n_frames} frames on {self.n_curves} F-curves"
+
+
+def scene_fps(scene) -> float:
+    return scene.render.fps / scene.render.fps_base
+
+
+def _check_armature(obj):
+    if obj is None or obj.type != "ARMATURE":
+        raise InputError("Select an armature: the active object is " + ("nothing." if obj is None else f"'{obj.name}' ({obj.type.lower()})."))
+    channelbag = gaps.channelbag_of(obj)
+    if channelbag is None:
+        raise InputError(f"Armature '{obj.name}' has no action: key at least two poses first.")
+    return channelbag
+
+
+def _written_channels(rig, retargeter) -> list[tuple[int, str, int]]:
+    """(bone, property, size) of every channel the fill writes: mapped rotations + the Hips location."""
+    out = [(b, *armature_io.rotation_property(rig.rotation_modes[b])) for b in retargeter.mapped_bones]
+    hips = armature_io.hips_bone(retargeter)
+    if not rig.connected[hips]:
+        out.append((hips, "location", 3))
+    return out
+
+
+def _existing_curves(fcurves, rig, channels):
+    """(bone name, FCurve) for every written channel that already has a curve."""
+    for b, prop, size in channels:
+        for i in range(size):
+            fc = fcurves.get((armature_io.bone_data_path(rig.names[b], prop), i))
+            if fc is not None:
+                yield rig.names[b], fc
+
+
+def _check_locked(fcurves, rig, channels):
+    locked = sorted({name for name, fc in _existing_curves(fcurves, rig, channels) if fc.lock})
+    if locked:
+        raise InputError("Locked F-curves on " + ", ".join(locked) + ": unlock them (Graph Editor, channel lock) first.")
+
+
+def _warnings(fcurves, rig, channels, retargeter) -> tuple[str, ...]:
+    out = []
+    hips = armature_io.hips_bone(retargeter)
+    if rig.connected[hips]:
+        out.append(f"Bone '{rig.names[hips]}' is connected to its parent: its location was not keyed.")
+    modified = sorted({name for name, fc in _existing_curves(fcurves, rig, channels) if len(fc.modifiers)})
+    if modified:
+        out.append("F-curve modifiers also act on the new keys of: " + ", ".join(modified))
+    unusual = sorted(set(rig.unusual_flags) & {rig.names[b] for b in retargeter.mapped_bones})
+    if unusual:
+        out.append("Bones with non-default inherit/local-location flags may not match exactly: " + ", ".join(unusual))
+    return tuple(out)
+
+
+def _history_frames(start, fps, first_key, gap_list):
+    """Scene frames (H,) at 30 Hz before a start key, or None where the action does not cover them."""
+    n = int(round(HISTORY_S * skeleton.FPS))
+    frames = start - np.arange(n, 0, -1) * fps / skeleton.FPS
+    if frames[0] < first_key - gaps.FRAME_EPS:
+        return None
+    if any(a < start - gaps.FRAME_EPS and b > frames[0] + gaps.FRAME_EPS for a, b in gap_list):
+        return None  # that motion is being replaced in this same fill
+    return frames
+
+
+def _requests(fcurves, rig, retargeter, gap_list, fps, settings, path_world, first_key):
+    key_frames = np.array([f for gap in gap_list for f in gap])
+    local_rot, hips_pos = armature_io.read_canonical_poses(fcurves, rig, retargeter, key_frames)
+    paths = [None] * len(gap_list)
+    if path_world is not None:
+        hips_world = retargeter.points_from_canonical(hips_pos)
+        cut = path_sampling.gap_paths(path_world, hips_world[0::2], hips_world[1::2], PATH_SAMPLES)
+        paths = [retargeter.points_to_canonical(p) for p in cut]
+    requests = []
+    for g, (a, b) in enumerate(gap_list):
+        history = _history_frames(a, fps, first_key, gap_list)
+        hist_rot = hist_pos = None
+        if history is not None:
+            hist_rot, hist_pos = armature_io.read_canonical_poses(fcurves, rig, retargeter, history)
+        requests.append(GapRequest(
+            start_local_rot=local_rot[2 * g], start_hips_pos=hips_pos[2 * g],
+            target_local_rot=local_rot[2 * g + 1], target_hips_pos=hips_pos[2 * g + 1],
+            duration_s=(b - a) / fps, history_local_rot=hist_rot, history_hips_pos=hist_pos,
+            path=paths[g], style=settings.style, tau=settings.tau, foot_ik=settings.foot_ik,
+        ))
+    return requests
+
+
+def _check_model_limits(model, gap_list, fps, style):
+    longest = max(b - a for a, b in gap_list)
+    if longest / fps > model.max_gap_s + 1e-9:
+        a, b = max(gap_list, key=lambda g: g[1] - g[0])
+        raise InputError(
+            f"The gap {a:g}-{b:g} lasts {longest / fps:.2f} s; the model supports at most {model.max_gap_s:.2f} s "
+            f"({model.max_gap_s * fps:.0f} frames at {fps:g} fps): add a key in between."
+        )
+    if style != "AUTO" and style not in model.styles:
+        raise InputError(f"The model does not know style '{style}': pick Auto or one of {', '.join(model.styles)}.")
+
+
+def _solve_channels(fcurves, rig, retargeter, results, gap_list, fps):
+    """Generated canonical frames of all gaps -> per gap: frames (N,), basis rotations (N, B, 3, 3), locations (N, B, 3)."""
+    frames = [a + np.asarray(res.times_s, np.float64) * fps for (a, _b), res in zip(gap_list, results)]
+    rot, loc = armature_io.channels_from_canonical(
+        fcurves, rig, retargeter, np.concatenate(frames),
+        np.concatenate([res.local_rot for res in results]), np.concatenate([res.hips_pos for res in results]))
+    cuts = np.cumsum([0] + [len(f) for f in frames])
+    return [(f, rot[i:j], loc[i:j]) for f, i, j in zip(frames, cuts[:-1], cuts[1:])]
+
+
+def _channel_updates(fcurves, rig, channels, gap_list, solved):
+    """Per written channel: (bone, prop, index, [(a, b, frames, values, value_at_a, value_at_b), ...])."""
+    ends_frames = np.array([f for gap in gap_list for f in gap])
+    updates = []
+    for bone, prop, size in channels:
+        ends = armature_io.evaluate_property(fcurves, rig, bone, prop, size, ends_frames)
+        per_gap = []
+        for g, ((a, b), (frames, rot, loc)) in enumerate(zip(gap_list, solved)):
+            before, after = ends[2 * g], ends[2 * g + 1]
+            if prop == "location":
+                values = loc[:, bone]
+            else:
+                values = rotation_channels.rotation_values(rot[:, bone], rig.rotation_modes[bone], before, after)
+            if not np.all(np.isfinite(values)):
+                raise InputError("The generated motion contains invalid numbers; nothing was changed.")
+            per_gap.append((a, b, frames, values, before, after))
+        for i in range(size):
+            updates.append((bone, prop, i, [(a, b, f, v[:, i], ea[i], eb[i]) for a, b, f, v, ea, eb in per_gap]))
+    return updates
+
+
+def _write(channelbag, fcurves, rig, updates) -> int:
+    for bone, prop, index, per_gap in updates:
+        name = rig.names[bone]
+        path = armature_io.bone_data_path(name, prop)
+        fc = fcurves.get((path, index)) or fcurve_io.ensure_fcurve(channelbag, path, index, name)
+        fcurve_io.write_keys(fc, fcurve_io.merge_gaps(fcurve_io.read_keys(fc), per_gap))
+    return len(updates)
+
+
+def inbetween(obj, scene, settings: InbetweenSettings, progress: Callable[[int, int], None] | None = None,
+              depsgraph=None) -> InbetweenSummary:
+    """Fill the gaps of ``obj``'s action (see gaps.find_gaps) with the model's motion."""
+    channelbag = _check_armature(obj)
+    bone_curves = gaps.bone_fcurves(channelbag)
+    gap_list = gaps.find_gaps(bone_curves, scene.frame_current + scene.frame_subframe, settings.frame_range)
+    rig = armature_io.describe_rig(obj)
+    retargeter = armature_io.retargeter_for(obj, rig)
+    mapped = [rig.names[b] for b in retargeter.mapped_bones]
+    rotation_channels.refuse_axis_angle(mapped, [rig.rotation_modes[b] for b in retargeter.mapped_bones])
+    fcurves = armature_io.fcurve_table(channelbag)
+    channels = _written_channels(rig, retargeter)
+    _check_locked(fcurves, rig, channels)
+    path_world = None
+    if settings.path_object:
+        import bpy  # only for the lookup by name
+
+        curve = bpy.data.objects.get(settings.path_object)
+        if curve is None:
+            raise InputError(f"Path object '{settings.path_object}' does not exist.")
+        path_world = rig_io.curve_world_points(curve, depsgraph)
+    fps = scene_fps(scene)
+    model = load_inbetweener(settings.model_path, settings.threads)
+    _check_model_limits(model, gap_list, fps, settings.style)
+    first_key = float(gaps.key_frames(bone_curves)[0])
+    requests = _requests(fcurves, rig, retargeter, gap_list, fps, settings, path_world, first_key)
+    results = model.fill(requests, fps, progress=progress)
+    solved = _solve_channels(fcurves, rig, retargeter, results, gap_list, fps)
+    updates = _channel_updates(fcurves, rig, channels, gap_list, solved)
+    warnings = _warnings(fcurves, rig, channels, retargeter)
+    n_curves = _write(channelbag, fcurves, rig, updates)
+    n_frames = sum(len(f) for f, _r, _l in solved)
+    return InbetweenSummary(tuple(gap_list), n_frames, n_curves, warnings)

@@ -1,0 +1,58 @@
+"""Per-armature settings, ``Object.phasebetween``: style, tau, path curve, foot IK."""
+from __future__ import annotations
+
+import zlib
+
+import bpy
+
+from .runtime_bridge import loaded_inbetweener, styles
+
+AUTO = "AUTO"
+
+
+def is_curve_object(_self, obj) -> bool:
+    """Poll of the path picker: legacy curve objects (Bezier/NURBS/poly), not hair curves."""
+    return obj.type == "CURVE"
+
+
+def style_number(style: str) -> int:
+    """A stable enum number per style id, so a saved choice survives a model with other styles."""
+    return 0 if style == AUTO else 1 + zlib.crc32(style.encode()) % 2_000_000_000
+
+
+def available_styles() -> tuple[str, ...]:
+    """The runtime's style vocabulary, then any other style id of the loaded model.
+
+    Never shrinks, so a saved choice stays readable; a style the loaded model
+    does not know is refused when in-betweening, with a message.
+    """
+    model = loaded_inbetweener()
+    extra = tuple(s for s in (model.styles if model is not None else ()) if s not in styles.STYLES)
+    return tuple(styles.STYLES) + extra
+
+
+_style_items_cache: dict = {"styles": None, "items": []}
+
+
+def style_items(_self, _context):
+    found = available_styles()
+    if _style_items_cache["styles"] != found:  # Blender needs the strings kept alive
+        items = [(AUTO, "Auto", "Let the model choose from the keyed poses", 0)]
+        items += [(s, s.replace("-", " ").title(), f"Move in the '{s}' style", style_number(s)) for s in found]
+        _style_items_cache.update(styles=found, items=items)
+    return _style_items_cache["items"]
+
+
+class PHASEBETWEEN_PG_settings(bpy.types.PropertyGroup):
+    style: bpy.props.EnumProperty(name="Style", description="Motion style of the in-between", items=style_items)
+    tau: bpy.props.FloatProperty(
+        name="Path Blend", description="0: the model moves freely; 1: the character follows the path curve",
+        subtype="FACTOR", min=0.0, max=1.0, default=0.5,
+    )
+    path: bpy.props.PointerProperty(
+        name="Path", description="Curve the character's root should follow during the gap",
+        type=bpy.types.Object, poll=is_curve_object,
+    )
+    foot_ik: bpy.props.BoolProperty(
+        name="Foot IK", description="Keep planted feet in place (leg IK from predicted contacts)", default=True,
+    )

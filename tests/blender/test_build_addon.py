@@ -1,0 +1,82 @@
+"""tools/build_addon.py: what the zip holds, that it is deterministic, and what it refuses."""
+from __future__ import annotations
+
+import subprocess
+import sys
+import tomllib
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from tests.blender.conftest import REPO, build_zip
+
+BUILD = REPO / "tools" / "build_addon.py"
+
+
+def test_zip_holds_addon_runtime_model_and_wheels(linux_zip, tiny_model):
+    with zipfile.ZipFile(linux_zip) as z:
+        names = set(z.namelist())
+        manifest = tomllib.loads(z.read("blender_manifest.toml").decode())
+        model = z.read("models/phasebetween.onnx")
+    tracked = tomllib.loads((REPO / "blender_manifest.toml").read_text())
+    assert manifest["id"] == tracked["id"] == "phasebetween" and manifest["version"] == tracked["version"]
+    assert manifest["platforms"] == ["linux-x64"]
+    wheels = [w.removeprefix("./") for w in manifest["wheels"]]
+    assert set(wheels) <= names
+    packages = {Path(w).name.split("-")[0] for w in wheels}
+    assert packages == {"onnxruntime", "flatbuffers", "packaging", "protobuf"}  # never numpy
+    assert any(w.endswith("manylinux_2_28_x86_64.whl") and "onnxruntime" in w for w in wheels)
+    for module in ("__init__.py", "operators.py", "pipeline.py", "runtime_bridge.py", "model_runtime/inbetween.py",
+                   "model_runtime/retarget.py", "model_runtime/skeleton.py"):
+        assert module in names
+    assert not any("__pycache__" in n or n.endswith(".pyc") for n in names)
+    assert model == Path(tiny_model).read_bytes()
+    assert "platforms = [\"windows-x64\"" in (REPO / "blender_manifest.toml").read_text()  # tracked file untouched
+
+
+def test_build_is_deterministic(linux_zip, tiny_model, tmp_path):
+    again = build_zip(tiny_model, tmp_path / "dist", tmp_path / "stage")
+    assert again.read_bytes() == linux_zip.read_bytes()
+
+
+@pytest.mark.parametrize("platform,message", [
+    ("linux-amd64", "unknown platform"),
+    ("macos-x64", "no onnxruntime=="),  # onnxruntime publishes no Intel-mac wheel for the pinned version
+])
+def test_refuses_platforms_without_onnxruntime(tiny_model, tmp_path, platform, message):
+    proc = subprocess.run([sys.executable, str(BUILD), "--platform", platform, "--model", tiny_model,
+                           "--out", str(tmp_path), "--stage", str(tmp_path / "stage")],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1 and message in proc.stderr
+    assert not list(tmp_path.glob("*.zip"))
+
+
+def test_refuses_a_model_that_does_not_fit(tmp_path):
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"not a model")
+    proc = subprocess.run([sys.executable, str(BUILD), "--platform", "linux-x64", "--model", str(bad),
+                           "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1 and "does not fit this code" in proc.stderr
+
+
+def test_zip_checks_catch_a_missing_wheel_and_a_bad_manifest(linux_zip, tmp_path):
+    sys.path.insert(0, str(REPO / "tools"))
+    import build_addon
+
+    broken = tmp_path / "broken.zip"
+    with zipfile.ZipFile(linux_zip) as src, zipfile.ZipFile(broken, "w") as dst:
+        for item in src.infolist():
+            if "onnxruntime-" not in item.filename:
+                dst.writestr(item, src.read(item.filename))
+    with pytest.raises(build_addon.BuildError, match="no onnxruntime wheel"):
+        build_addon.check_zip(broken, "linux-x64")
+    bad_manifest = tmp_path / "badmanifest.zip"
+    with zipfile.ZipFile(linux_zip) as src, zipfile.ZipFile(bad_manifest, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            if item.filename == "blender_manifest.toml":
+                data = data.replace(b'version = "0.1.0"', b'version = "0.1"')
+            dst.writestr(item, data)
+    with pytest.raises(build_addon.BuildError, match="validator rejected"):
+        build_addon.validate(bad_manifest)

@@ -1,0 +1,169 @@
+"""Settings on the armature, the sidebar panel, the Key menus, and the operator using the settings."""
+from __future__ import annotations
+
+import types
+
+import bpy
+import numpy as np
+import pytest
+
+from tests.blender import addon_helpers as h
+
+GAP = (41, 81)
+
+
+class Recorder:
+    """Records any layout call and returns itself for chaining (UILayout cannot be built headless)."""
+
+    def __init__(self, log):
+        self.log = log
+
+    def __getattr__(self, name):
+        def call(*args, **kwargs):
+            self.log.append((name, args, kwargs))
+            return Recorder(self.log)
+        return call
+
+
+@pytest.fixture()
+def rig(addon):
+    ob = h.import_bvh("walk.bvh")
+    h.keep_keys(ob, (1, 41, 81, 100))
+    h.select_keys(ob, GAP)
+    bpy.context.view_layer.objects.active = ob
+    return ob
+
+
+def test_settings_property_group(rig, model):
+    props = rig.bl_rna.properties["phasebetween"].fixed_type.properties
+    assert {p: props[p].type for p in ("style", "tau", "path", "foot_ik")} == {
+        "style": "ENUM", "tau": "FLOAT", "path": "POINTER", "foot_ik": "BOOLEAN"}
+    assert (props["tau"].hard_min, props["tau"].hard_max) == (0.0, 1.0)
+    assert props["foot_ik"].default is True
+    s = rig.phasebetween
+    s.style = "AUTO"
+    assert s.style == "AUTO"
+    for style in model.styles:
+        s.style = style
+        assert s.style == style
+    with pytest.raises(TypeError):
+        s.style = "not-a-style"
+    s.tau = 2.0
+    assert s.tau == 1.0
+
+
+def test_path_picker_only_offers_curves(rig):
+    from phasebetween_addon import properties
+
+    curve = bpy.data.objects.new("Path", bpy.data.curves.new("Path", "CURVE"))
+    mesh = bpy.data.objects.new("Box", bpy.data.meshes.new("Box"))
+    assert properties.is_curve_object(rig.phasebetween, curve)
+    assert not properties.is_curve_object(rig.phasebetween, mesh)
+    assert not properties.is_curve_object(rig.phasebetween, rig)
+
+
+def test_panel_draws_settings_model_and_button(rig, model, tiny_model, monkeypatch):
+    from phasebetween_addon import operators
+
+    original = operators.settings_for
+    monkeypatch.setattr(operators, "settings_for", lambda obj, ctx, model_path="": original(obj, ctx, tiny_model))
+    log = []
+    panel = bpy.types.PHASEBETWEEN_PT_main
+    assert (panel.bl_space_type, panel.bl_region_type, panel.bl_category) == ("VIEW_3D", "UI", "PhaseBetween")
+    panel.draw(types.SimpleNamespace(layout=Recorder(log)), bpy.context)
+    props = [a[1] for n, a, kw in log if n == "prop"]
+    assert props == ["style", "tau", "path", "foot_ik"]
+    for n, a, kw in log:
+        if n == "prop":
+            assert a[1] in a[0].bl_rna.properties
+    ops = [a[0] for n, a, kw in log if n == "operator"]
+    assert "phasebetween.inbetween" in ops and "phasebetween.reload_model" in ops
+    labels = [kw.get("text") for n, a, kw in log if n == "label"]
+    assert model.info["name"] in labels and model.info["licence"] in labels
+
+
+def test_panel_shows_why_the_model_is_unavailable(rig, tmp_path, monkeypatch):
+    from phasebetween_addon import operators, runtime_bridge
+
+    runtime_bridge.forget_model()
+    missing = str(tmp_path / "gone.onnx")
+    original = operators.settings_for
+    monkeypatch.setattr(operators, "settings_for", lambda obj, ctx, model_path="": original(obj, ctx, missing))
+    log = []
+    bpy.types.PHASEBETWEEN_PT_main.draw(types.SimpleNamespace(layout=Recorder(log)), bpy.context)
+    text = " ".join(kw.get("text", "") for n, a, kw in log if n == "label")
+    assert "Model unavailable" in text and "not found" in text
+    runtime_bridge.forget_model()
+
+
+def test_key_menus_offer_the_operator(addon):
+    for menu in ("DOPESHEET_MT_key", "GRAPH_MT_key"):
+        log = []
+        for draw in getattr(bpy.types, menu)._dyn_ui_initialize():
+            if getattr(draw, "__module__", "").endswith("panels"):
+                draw(types.SimpleNamespace(layout=Recorder(log)), bpy.context)
+        assert [a[0] for n, a, kw in log if n == "operator"] == ["phasebetween.inbetween"], menu
+
+
+def test_operator_uses_the_armature_settings(rig, model, tiny_model):
+    curve_data = bpy.data.curves.new("Walkway", "CURVE")
+    spline = curve_data.splines.new("BEZIER")
+    spline.bezier_points.add(1)
+    for p, co in zip(spline.bezier_points, ((0.0, 5.0, 0.0), (0.0, 7.0, 0.0))):
+        p.co = co
+        p.handle_left_type = p.handle_right_type = "AUTO"
+    curve = bpy.data.objects.new("Walkway", curve_data)
+    bpy.context.scene.collection.objects.link(curve)
+    s = rig.phasebetween
+    s.style, s.tau, s.path, s.foot_ik = "elderly", 0.75, curve, False
+    with h.spy_fill(model) as calls:
+        assert h.run_inbetween(rig, model_path=tiny_model) == {"FINISHED"}
+    (request,), _, _ = calls[0]
+    assert (request.style, request.tau, request.foot_ik) == ("elderly", 0.75, False)
+    assert request.path is not None and request.path.shape[1] == 3 and len(request.path) >= 2
+    from phasebetween_addon import armature_io
+
+    rig_desc = armature_io.describe_rig(rig)
+    retargeter = armature_io.retargeter_for(rig, rig_desc)
+    ends = retargeter.points_from_canonical(request.path[[0, -1]])
+    ends = ends[np.argsort(ends[:, 1])]
+    np.testing.assert_allclose(ends, [(0.0, 5.0, 0.0), (0.0, 7.0, 0.0)], atol=1e-5)
+
+
+def test_progress_is_reported_headless(rig, model, tiny_model, monkeypatch):
+    from phasebetween_addon import operators
+
+    seen = []
+    original = operators.Progress.update
+    monkeypatch.setattr(operators.Progress, "update", lambda self, d, t: (seen.append((d, t)), original(self, d, t)))
+    assert h.run_inbetween(rig, model_path=tiny_model) == {"FINISHED"}
+    assert seen and seen[-1][0] == seen[-1][1]
+
+
+def test_reload_model_operator(addon, tiny_model, tmp_path, monkeypatch):
+    from phasebetween_addon import operators, runtime_bridge
+
+    original = operators.settings_for
+    path = {"model": tiny_model}
+    monkeypatch.setattr(operators, "settings_for", lambda obj, ctx, model_path="": original(obj, ctx, path["model"]))
+    assert bpy.ops.phasebetween.reload_model() == {"FINISHED"}
+    assert runtime_bridge.loaded_inbetweener() is not None
+    path["model"] = str(tmp_path / "gone.onnx")
+    with pytest.raises(RuntimeError, match="not found"):
+        bpy.ops.phasebetween.reload_model()
+    runtime_bridge.forget_model()
+
+
+def test_rig_panel_detects_stores_and_uses_an_edited_map(rig, model, tiny_model):
+    log = []
+    bpy.types.PHASEBETWEEN_PT_rig.draw(types.SimpleNamespace(layout=Recorder(log)), bpy.context)
+    assert any("Auto-detected: canonical" in kw.get("text", "") for n, a, kw in log if n == "label")
+    assert bpy.ops.phasebetween.detect_rig() == {"FINISHED"}
+    store = rig.data.phasebetween_rig
+    assert store.preset == "canonical" and len(store.joints) == 21
+    log.clear()
+    bpy.types.PHASEBETWEEN_PT_rig.draw(types.SimpleNamespace(layout=Recorder(log)), bpy.context)
+    assert sum(n == "prop_search" for n, a, kw in log) == 21
+    next(j for j in store.joints if j.joint == "Hand_L").bone = ""  # the user clears a required joint
+    with pytest.raises(RuntimeError, match="no bone is mapped to Hand_L"):
+        h.run_inbetween(rig, model_path=tiny_model)
