@@ -1,7 +1,8 @@
 """Export a trained in-betweener checkpoint to ONNX with its contract, and check ORT-vs-torch parity.
 
+    python -m training.export_onnx                 # runs/moe/checkpoint.pt -> phasebetween_addon/models/phasebetween.onnx
     python -m training.export_onnx [--run moe] [--out phasebetween_addon/models/phasebetween.onnx]
-                                   [--metrics runs/moe/validation.json]
+                                   [--metrics runs/moe/validation.json] [--checkpoint PATH]
 
 The graph takes raw features ``X`` (batch, INPUT.size) and returns raw outputs
 ``Y`` (batch, OUTPUT.size) and gate weights ``G`` (batch, experts).  Metadata:
@@ -38,8 +39,9 @@ class _Export(torch.nn.Module):
         return self.model(X)
 
 
-def load_model(run: str) -> tuple[MoE, dict]:
-    st = torch.load(RUNS / run / "checkpoint.pt", weights_only=False)
+def load_model(run: str, checkpoint: pathlib.Path | None = None) -> tuple[MoE, dict]:
+    """The run's checkpoint (``runs/<run>/checkpoint.pt``, or ``checkpoint``) -> (model in eval mode, state)."""
+    st = torch.load(checkpoint or RUNS / run / "checkpoint.pt", weights_only=False)
     model = MoE(MoEConfig(**st["moe_config"]))
     model.load_state_dict(st["model"])
     model.eval()
@@ -66,11 +68,12 @@ def info_dict(st: dict, model: MoE, metrics: dict | None, run: str) -> dict:
     }
 
 
-def export(run: str, out: pathlib.Path, metrics: dict | None = None, check_batch: np.ndarray | None = None) -> pathlib.Path:
+def export(run: str, out: pathlib.Path, metrics: dict | None = None, check_batch: np.ndarray | None = None,
+           checkpoint: pathlib.Path | None = None) -> pathlib.Path:
     import onnx
     import onnxruntime as ort
 
-    model, st = load_model(run)
+    model, st = load_model(run, checkpoint)
     out.parent.mkdir(parents=True, exist_ok=True)
     dummy = torch.zeros(2, FT.INPUT.size)
     tmp = out.with_suffix(".tmp.onnx")
@@ -117,6 +120,7 @@ def main(argv=None):
     ap.add_argument("--run", default="moe")
     ap.add_argument("--out", type=pathlib.Path, default=DEFAULT_OUT)
     ap.add_argument("--metrics", type=pathlib.Path, default=None)
+    ap.add_argument("--checkpoint", type=pathlib.Path, default=None, help="default runs/<run>/checkpoint.pt")
     a = ap.parse_args(argv)
     metrics = json.loads(a.metrics.read_text()) if a.metrics and a.metrics.exists() else None
     batch = None
@@ -126,7 +130,7 @@ def main(argv=None):
         batch = vbank.sample(np.random.default_rng(3), 256)[0]
     except SystemExit:
         pass
-    export(a.run, a.out, metrics, batch)
+    export(a.run, a.out, metrics, batch, a.checkpoint)
 
 
 if __name__ == "__main__":

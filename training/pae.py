@@ -128,3 +128,38 @@ class PAE(nn.Module):
         lat = A[..., None] * torch.sin(2 * np.pi * (f[..., None] * self.t + phi[..., None])) + b[..., None]
         out = self.dec2(nn.functional.elu(self.norm2(self.dec1(lat))))
         return out, (phi, f, A, b)
+
+
+# ---------------------------------------------------------------- weights file
+def save_weights(state_dict: dict, path, cfg: PAEConfig = PAEConfig(), **meta) -> None:
+    """State dict -> ``.npz`` of float32 arrays plus a ``__meta__`` JSON (config and ``meta``)."""
+    import json
+    import os
+    import pathlib
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays = {k: v.detach().cpu().numpy() for k, v in state_dict.items()}
+    info = json.dumps({"config": dataclasses.asdict(cfg), **meta}, sort_keys=True, default=str)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez_compressed(tmp, __meta__=np.array(info), **arrays)
+    os.replace(tmp, path)
+
+
+def load_weights(path) -> tuple[PAE, dict]:
+    """A trained PAE (in eval mode) from a ``.npz`` of :func:`save_weights` or a ``train_pae`` checkpoint
+    (``.pt``) -> (model, meta)."""
+    import json
+    import pathlib
+    path = pathlib.Path(path)
+    if path.suffix == ".npz":
+        with np.load(path) as z:
+            meta = json.loads(str(z["__meta__"]))
+            state = {k: torch.from_numpy(z[k]) for k in z.files if k != "__meta__"}
+    else:
+        st = torch.load(path, weights_only=False)
+        meta = {"config": st["config"], "history": st["history"], "args": st["args"]}
+        state = st["model"]
+    model = PAE(PAEConfig(**meta["config"]))
+    model.load_state_dict(state)
+    model.eval()
+    return model, meta

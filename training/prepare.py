@@ -1,5 +1,6 @@
 """Prepare the training data: BVH takes -> cached per-take canonical arrays.
 
+    python -m training.prepare                 # the shipped run: 2792 takes in 26 s on 2 CPU cores
     python -m training.prepare [--data DIR] [--out DIR] [--workers 2]
 
 For every take (and its mirror) writes ``<out>/<take>.npz`` with the arrays of
@@ -86,6 +87,19 @@ def _work(args):
     return prepare_take(take, out_dir)
 
 
+class _InProcess:
+    """Stand-in for a Pool with ``workers <= 1``: runs the jobs in this process."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def imap_unordered(self, fn, jobs, chunksize=1):
+        return map(fn, jobs)
+
+
 def prepare(data: pathlib.Path, out: pathlib.Path, workers: int = 2) -> pathlib.Path:
     out.mkdir(parents=True, exist_ok=True)
     takes = find_takes(data)
@@ -94,7 +108,7 @@ def prepare(data: pathlib.Path, out: pathlib.Path, workers: int = 2) -> pathlib.
     (out / "takes.json").write_text(json.dumps(takes, indent=0))
     t0 = time.time()
     jobs = [(t, out) for t in takes]
-    with mp.Pool(workers) as pool:
+    with mp.Pool(workers) if workers > 1 else _InProcess() as pool:
         for i, _ in enumerate(pool.imap_unordered(_work, jobs, chunksize=8), 1):
             if i % 100 == 0 or i == len(jobs):
                 el = time.time() - t0

@@ -1,7 +1,9 @@
 """Train the phase-manifold mixture-of-experts in-betweener.
 
+    python -m training.train_moe --epochs 14 --samples 500000 --threads 2               # the shipped run (runs/moe)
+    python -m training.train_moe --epochs 14 --samples 500000 --threads 1 --zero-phase  # no-phase ablation (runs/moe_nophase)
     python -m training.train_moe [--epochs 16] [--samples 600000] [--batch 512] [--lr 5e-4] [--seed 23456]
-    python -m training.train_moe --zero-phase          # the no-phase ablation (runs/moe_nophase)
+                                 [--experts 8] [--hidden 512] [--run NAME] [--stop-after N]
 
 Needs ``python -m training.prepare`` and ``python -m training.train_pae``.
 Draws fresh random samples every epoch (training split, standard + mirrored,
@@ -9,8 +11,11 @@ targets 1..60 frames ahead, 25 % cold starts, 30 % style dropout), z-scores
 with statistics computed once from the training split, and minimises the MSE
 of normalised outputs with AdamW (decoupled, normalised weight decay) under a
 cosine schedule.  Checkpoints every epoch to ``runs/<run>/checkpoint.pt`` and
-resumes from it; prints progress with an ETA; logs train and validation loss
-to ``runs/<run>/history.json``.  Deterministic for a fixed seed and thread count.
+resumes from it (rerun the same command; ``--stop-after N`` ends this
+invocation once N epochs are done); prints progress with an ETA; logs train and
+validation loss to ``runs/<run>/history.json``.  Deterministic for a fixed seed
+and thread count; a resumed run equals an uninterrupted one (the torch random
+state is checkpointed too).
 """
 from __future__ import annotations
 
@@ -32,9 +37,10 @@ from training.train_pae import phases_dir
 CHUNK = 65536
 
 
-def load_banks():
-    takes = load_prepared(prepared_dir())
-    pdir = phases_dir()
+def load_banks(prepared=None, phases=None):
+    """(training bank, validation bank) from the prepared takes and the PAE phases (default: current run)."""
+    takes = load_prepared(prepared or prepared_dir())
+    pdir = phases or phases_dir()
     phases = {}
     for t in takes:
         with np.load(pdir / f"{t['name']}.npz") as z:
@@ -88,7 +94,7 @@ def evaluate(model, Xv, Yv):
     return tot / len(Xv)
 
 
-def main(argv=None):
+def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--epochs", type=int, default=16)
     ap.add_argument("--samples", type=int, default=600_000, help="samples per epoch")
@@ -101,17 +107,21 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--zero-phase", action="store_true", help="no-phase ablation: gating input zeroed")
     ap.add_argument("--run", default=None, help="run name (default moe or moe_nophase)")
-    a = ap.parse_args(argv)
-    run = a.run or ("moe_nophase" if a.zero_phase else "moe")
-    rdir = RUNS / run
+    ap.add_argument("--stop-after", type=int, default=None, metavar="N",
+                    help="end this invocation once N epochs are done (rerun to resume)")
+    ap.add_argument("--norm-samples", type=int, default=200_000, help="samples for the z-score statistics")
+    ap.add_argument("--val-samples", type=int, default=16_384,
+                    help="validation samples with history (half as many cold starts)")
+    return ap
+
+
+def train(a, bank: SampleBank, vbank: SampleBank, rdir) -> dict:
+    """Train (or resume) the run in ``rdir`` with the arguments ``a`` of :func:`parser`; returns the history."""
+    run = rdir.name
     ckpt = rdir / "checkpoint.pt"
     torch.manual_seed(a.seed)
     torch.set_num_threads(a.threads)
-    t0 = time.time()
-    bank, vbank = load_banks()
     scfg = SampleConfig(zero_phase=a.zero_phase)
-    print(f"{run}: {bank.n_frames} training frames, {vbank.n_frames} validation frames "
-          f"(with mirrors), loaded in {time.time() - t0:.0f} s", flush=True)
     mcfg = MoEConfig(experts=a.experts, hidden=a.hidden, zero_gating=a.zero_phase)
     model = MoE(mcfg)
     opt = torch.optim.AdamW(model.parameters(), lr=a.lr, weight_decay=0.0)
@@ -120,16 +130,20 @@ def main(argv=None):
         st = torch.load(ckpt, weights_only=False)
         model.load_state_dict(st["model"]); opt.load_state_dict(st["opt"])
         epoch, history = st["epoch"], st["history"]
+        if "torch_rng" in st:      # older checkpoints lack it: the run then continues with a fresh stream
+            torch.set_rng_state(st["torch_rng"])
         print(f"{run}: resumed at epoch {epoch}", flush=True)
     else:
-        model.set_normalisation(*norm_stats(bank, scfg))
+        model.set_normalisation(*norm_stats(bank, scfg, a.norm_samples))
     print(f"{run}: {n_parameters(model)} parameters, {a.epochs} epochs x {a.samples} samples", flush=True)
     vrng = np.random.default_rng(7)
-    Xv, Yv = (torch.from_numpy(v) for v in vbank.sample(vrng, 16384, dataclasses.replace(scfg, cold_share=0.0)))
-    Xc, Yc = (torch.from_numpy(v) for v in vbank.sample(vrng, 8192, dataclasses.replace(scfg, cold_share=1.0)))
+    Xv, Yv = (torch.from_numpy(v) for v in vbank.sample(vrng, a.val_samples, dataclasses.replace(scfg, cold_share=0.0)))
+    Xc, Yc = (torch.from_numpy(v) for v in vbank.sample(vrng, a.val_samples // 2,
+                                                        dataclasses.replace(scfg, cold_share=1.0)))
     steps = a.samples // a.batch
     prog = Progress(run, a.epochs * steps, every=30)
-    while epoch < a.epochs:
+    stop = min(a.epochs, a.stop_after or a.epochs)
+    while epoch < stop:
         te = time.time()
         losses, step = [], 0
         for X, Y in chunks(bank, scfg, a.seed, epoch, steps * a.batch):
@@ -157,11 +171,25 @@ def main(argv=None):
         history["epoch_s"].append(time.time() - te)
         save_checkpoint(ckpt, {"model": model.state_dict(), "opt": opt.state_dict(), "epoch": epoch,
                                "history": history, "moe_config": dataclasses.asdict(mcfg),
-                               "sample_config": dataclasses.asdict(scfg), "args": vars(a)})
+                               "sample_config": dataclasses.asdict(scfg), "args": vars(a),
+                               "torch_rng": torch.get_rng_state()})
         torch.save(model.state_dict(), rdir / f"epoch{epoch:03d}.pt")   # for equal-budget ablation comparisons
         write_json(rdir / "history.json", history)
         print(f"{run}: epoch {epoch}/{a.epochs} train {history['train'][-1]:.4f} val {history['val'][-1]:.4f} "
               f"val_cold {history['val_cold'][-1]:.4f} ({history['epoch_s'][-1]:.0f} s, checkpoint saved)", flush=True)
+    if epoch < a.epochs:
+        print(f"{run}: stopped after epoch {epoch} of {a.epochs}; rerun to resume", flush=True)
+    return history
+
+
+def main(argv=None):
+    a = parser().parse_args(argv)
+    run = a.run or ("moe_nophase" if a.zero_phase else "moe")
+    t0 = time.time()
+    bank, vbank = load_banks()
+    print(f"{run}: {bank.n_frames} training frames, {vbank.n_frames} validation frames "
+          f"(with mirrors), loaded in {time.time() - t0:.0f} s", flush=True)
+    train(a, bank, vbank, RUNS / run)
     print(f"{run}: done, {time.time() - t0:.0f} s total")
 
 

@@ -1,13 +1,21 @@
 """Train the Periodic Autoencoder and extract per-frame phases for every take.
 
+    python -m training.train_pae --epochs 8 --samples 50000     # the shipped run (857 s on 2 CPU cores)
     python -m training.train_pae [--epochs 12] [--samples 60000] [--batch 256] [--lr 1e-3] [--seed 23456]
+                                 [--threads 2] [--stop-after N]
     python -m training.train_pae --extract-only
+    python -m training.train_pae --save-weights training/assets/pae.npz
 
 Trains on the training split (standard + mirrored takes), checkpoints every
-epoch to ``runs/pae/checkpoint.pt`` and resumes from it; then writes
+epoch to ``runs/pae/checkpoint.pt`` and resumes from it (rerun the same
+command; ``--stop-after N`` ends this invocation once N epochs are done); then
+writes ``runs/pae/final.json`` (run id, loss history) and
 ``.cache/phases/<run-id>/<take>.npz`` with ``std_phase``/``mir_phase`` arrays
-(F, C, 3) = (phi in cycles, f in Hz, A) for every take, validation included.
-Deterministic for a fixed seed.
+(F, C, 3) = (phi in cycles, f in Hz, A) for every take, validation included
+(takes already extracted are skipped).  ``--save-weights`` writes the trained
+weights as a small ``.npz`` (see :func:`training.pae.save_weights`).
+Deterministic for a fixed seed and thread count; a resumed run equals an
+uninterrupted one.
 """
 from __future__ import annotations
 
@@ -15,6 +23,7 @@ import argparse
 import dataclasses
 import hashlib
 import json
+import os
 import pathlib
 import time
 
@@ -22,7 +31,7 @@ import numpy as np
 import torch
 
 from training.common import REPO, RUNS, Progress, prepared_dir, save_checkpoint, split_takes, write_json
-from training.pae import PAE, PAEConfig, root_space_velocities, windows
+from training.pae import PAE, PAEConfig, root_space_velocities, save_weights, windows
 from training.prepare import load_prepared
 
 RUN_DIR = RUNS / "pae"
@@ -33,17 +42,19 @@ def curves_of(take: dict, prefix: str, cfg: PAEConfig) -> np.ndarray:
     return root_space_velocities(take[prefix + "world_pos"], take[prefix + "root_pos"], take[prefix + "root_rot"], cfg)
 
 
-def phases_dir() -> pathlib.Path:
-    """Where the extracted phases of the current PAE checkpoint live."""
-    meta = json.loads((RUN_DIR / "final.json").read_text())
+def phases_dir(run_dir: pathlib.Path = RUN_DIR) -> pathlib.Path:
+    """Where the extracted phases of the run's final PAE checkpoint live."""
+    meta = json.loads((run_dir / "final.json").read_text())
     return REPO / ".cache" / "phases" / meta["run_id"]
 
 
-def train(args) -> None:
+def train(args, run_dir: pathlib.Path = RUN_DIR, prepared: pathlib.Path | None = None) -> bool:
+    """Train (or resume) the PAE of ``run_dir`` on the prepared takes; True once all epochs are done."""
     cfg = PAEConfig()
+    ckpt = run_dir / "checkpoint.pt"
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.threads)
-    takes = load_prepared(prepared_dir())
+    takes = load_prepared(prepared or prepared_dir())
     train_takes, _ = split_takes([{"name": str(t["name"]), **t} for t in takes])
     curves = [curves_of(t, p, cfg) for t in train_takes for p in ("std_", "mir_")]
     lengths = np.array([len(c) for c in curves])
@@ -56,13 +67,14 @@ def train(args) -> None:
     steps_per_epoch = args.samples // args.batch
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=args.epochs * steps_per_epoch, eta_min=args.lr * 0.01)
     epoch, history = 0, []
-    if CKPT.exists():
-        st = torch.load(CKPT, weights_only=False)
+    if ckpt.exists():
+        st = torch.load(ckpt, weights_only=False)
         model.load_state_dict(st["model"]); opt.load_state_dict(st["opt"]); sched.load_state_dict(st["sched"])
         epoch, history = st["epoch"], st["history"]
         print(f"pae: resumed at epoch {epoch}", flush=True)
     prog = Progress("pae train", args.epochs * steps_per_epoch)
-    while epoch < args.epochs:
+    stop = min(args.epochs, getattr(args, "stop_after", None) or args.epochs)
+    while epoch < stop:
         rng = np.random.default_rng(args.seed + epoch)
         seq = rng.integers(0, len(curves), args.samples)
         frame = (rng.random(args.samples) * lengths[seq]).astype(np.int64)
@@ -79,45 +91,59 @@ def train(args) -> None:
             prog.update(epoch * steps_per_epoch + s + 1, f"epoch {epoch + 1} loss {np.mean(losses[-50:]):.4f}")
         epoch += 1
         history.append(float(np.mean(losses)))
-        save_checkpoint(CKPT, {"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
+        save_checkpoint(ckpt, {"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
                                "epoch": epoch, "history": history, "config": dataclasses.asdict(cfg), "args": vars(args)})
         print(f"pae: epoch {epoch} mean loss {history[-1]:.5f} (checkpoint saved)", flush=True)
-    digest = hashlib.sha256(CKPT.read_bytes()).hexdigest()[:12]
-    write_json(RUN_DIR / "final.json", {"run_id": digest, "history": history, "config": dataclasses.asdict(cfg),
+    if epoch < args.epochs:
+        print(f"pae: stopped after epoch {epoch} of {args.epochs}; rerun to resume", flush=True)
+        return False
+    digest = hashlib.sha256(ckpt.read_bytes()).hexdigest()[:12]
+    write_json(run_dir / "final.json", {"run_id": digest, "history": history, "config": dataclasses.asdict(cfg),
                                         "args": vars(args)})
+    return True
 
 
 @torch.no_grad()
-def extract(args) -> pathlib.Path:
+def extract(args, run_dir: pathlib.Path = RUN_DIR, prepared: pathlib.Path | None = None,
+            out_dir: pathlib.Path | None = None) -> pathlib.Path:
+    """Per-frame (phi, f, A) of every prepared take with the run's checkpoint -> ``out_dir`` (default phases_dir)."""
     cfg = PAEConfig()
     torch.set_num_threads(args.threads)
-    st = torch.load(CKPT, weights_only=False)
+    st = torch.load(run_dir / "checkpoint.pt", weights_only=False)
     model = PAE(cfg)
     model.load_state_dict(st["model"])
     model.eval()
-    out_dir = phases_dir()
+    prepared = prepared or prepared_dir()
+    out_dir = out_dir or phases_dir(run_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    takes = json.loads((prepared_dir() / "takes.json").read_text())
+    takes = json.loads((prepared / "takes.json").read_text())
     prog = Progress("pae extract", len(takes))
     for i, meta in enumerate(takes, 1):
         dst = out_dir / f"{meta['name']}.npz"
         if dst.exists():
             continue
-        (t,) = load_prepared(prepared_dir(), [meta["name"]])
+        (t,) = load_prepared(prepared, [meta["name"]])
         res = {}
         for p in ("std_", "mir_"):
-            c = curves_of(t, p, cfg)
-            phis = []
-            for s in range(0, len(c), 512):
-                x = torch.from_numpy(windows(c, np.arange(s, min(s + 512, len(c))), cfg))
-                _, phi, f, A, _b = model.encode(x)
-                phis.append(torch.stack([phi, f, A], -1).numpy())
-            res[p + "phase"] = np.concatenate(phis).astype(np.float32)
-        np.savez(dst, **res)
+            res[p + "phase"] = take_phases(model, curves_of(t, p, cfg))
+        tmp = dst.with_suffix(".tmp.npz")
+        np.savez(tmp, **res)
+        os.replace(tmp, dst)
         prog.update(i)
     (out_dir / "DONE").write_text("ok")
     print(out_dir)
     return out_dir
+
+
+@torch.no_grad()
+def take_phases(model: PAE, curves: np.ndarray) -> np.ndarray:
+    """Curves (F, 3J) of one take -> (F, C, 3) float32 = (phi in cycles, f in Hz, A) per frame (model in eval())."""
+    phis = []
+    for s in range(0, len(curves), 512):
+        x = torch.from_numpy(windows(curves, np.arange(s, min(s + 512, len(curves))), model.cfg))
+        _, phi, f, A, _b = model.encode(x)
+        phis.append(torch.stack([phi, f, A], -1).numpy())
+    return np.concatenate(phis).astype(np.float32)
 
 
 def main(argv=None):
@@ -128,11 +154,21 @@ def main(argv=None):
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--seed", type=int, default=23456)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--stop-after", type=int, default=None, metavar="N",
+                    help="end this invocation once N epochs are done (rerun to resume)")
     ap.add_argument("--extract-only", action="store_true")
+    ap.add_argument("--save-weights", type=pathlib.Path, default=None, metavar="NPZ",
+                    help="write the checkpoint's weights to NPZ and exit")
     a = ap.parse_args(argv)
     t0 = time.time()
-    if not a.extract_only:
-        train(a)
+    if a.save_weights:
+        meta = json.loads((RUN_DIR / "final.json").read_text())
+        save_weights(torch.load(CKPT, weights_only=False)["model"], a.save_weights, PAEConfig(),
+                     run_id=meta["run_id"], history=meta["history"], args=meta["args"])
+        print(f"pae: wrote {a.save_weights} ({a.save_weights.stat().st_size / 1e6:.2f} MB)")
+        return
+    if not a.extract_only and not train(a):
+        return
     extract(a)
     print(f"pae: done in {time.time() - t0:.0f} s")
 

@@ -1,0 +1,97 @@
+"""Write ``MODEL_CARD.md`` beside an exported model from the metadata stored in it.
+
+    python -m training.model_card [--model phasebetween_addon/models/phasebetween.onnx]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+
+from training.export_onnx import DEFAULT_OUT
+
+
+def _table(metrics: dict) -> list[str]:
+    rows = []
+    for mode, by_len in sorted(metrics.items()):
+        if not isinstance(by_len, dict):
+            continue
+        rows.append(f"\n**{mode}**\n")
+        rows.append("| frames | method | L2P | L2Q | NPSS | foot skate (cm/frame) |")
+        rows.append("|---|---|---|---|---|---|")
+        for n, methods in sorted(by_len.items(), key=lambda kv: int(kv[0]) if str(kv[0]).isdigit() else 0):
+            if not isinstance(methods, dict):
+                continue
+            for meth, m in methods.items():
+                if isinstance(m, dict) and "L2P" in m:
+                    rows.append(f"| {n} | {meth} | {m['L2P']:.3f} | {m['L2Q']:.3f} | {m['NPSS']:.4f} | "
+                                f"{m.get('foot_skate', float('nan')):.3f} |")
+    return rows
+
+
+def write_card(model: pathlib.Path) -> pathlib.Path:
+    import onnx
+    m = onnx.load(str(model), load_external_data=False)
+    meta = {p.key: p.value for p in m.metadata_props}
+    info = json.loads(meta["phasebetween.info"])
+    styles = json.loads(meta["phasebetween.styles"])
+    cfg = info["training_config"]
+    hist = info.get("history", {})
+    lines = [
+        f"# Model card: {info['name']}",
+        "",
+        f"File: `{model.name}` ({model.stat().st_size / 1e6:.1f} MB, fp32 ONNX, opset 17). "
+        f"Feature fingerprint `{meta['phasebetween.fingerprint']}`.",
+        "",
+        "## Licence",
+        "",
+        f"**{info['licence']}** The model weights are a derivative of the dataset and may only be used "
+        "non-commercially, with credit to Bandai Namco Research Inc. (The add-on's code is GPL-3.0-or-later.)",
+        "",
+        "## What it is",
+        "",
+        "A phase-manifold mixture-of-experts in-betweener after Starke et al., \"Motion In-Betweening with "
+        "Phase Manifolds\" (SCA 2023), with the adapted features of DESIGN.md §3 (target pose without "
+        "velocities, one style vector with Auto, cold-start training samples). It predicts the next frame "
+        "at 30 Hz from the current pose, the target key, a root trajectory and phase features, and runs "
+        "autoregressively inside the add-on through onnxruntime.",
+        "",
+        f"- Parameters: {info['parameters']:,}; experts {cfg['moe']['experts']}, hidden {cfg['moe']['hidden']}, "
+        f"gating hidden {cfg['moe']['gating_hidden']}; input {cfg['moe']['n_in']}, output {cfg['moe']['n_out']}.",
+        f"- Frame rate {info['fps']} Hz; trained on target offsets 1-{info['trained_max_gap_frames']} frames; "
+        f"the add-on accepts gaps up to {info['max_gap_s']} s (longer than trained: quality degrades).",
+        f"- Styles: Auto, {', '.join(styles)}.",
+        "",
+        "## Training data",
+        "",
+        f"{info['training_data']}. Standard and mirrored takes; 25 % cold-start samples; 30 % style dropout.",
+        "",
+        "## Training",
+        "",
+        f"- Epochs {info['epochs']} x {cfg['args']['samples']} samples, batch {cfg['args']['batch']}, "
+        f"AdamW lr {cfg['args']['lr']} (cosine), seed {cfg['args']['seed']}.",
+    ]
+    if hist.get("val"):
+        lines.append(f"- Final normalised MSE: train {hist['train'][-1]:.4f} (with dropout), validation "
+                     f"{hist['val'][-1]:.4f}, validation cold start {hist['val_cold'][-1]:.4f}.")
+    lines += ["", "## Validation metrics", ""]
+    vm = info.get("validation_metrics") or {}
+    lines += _table(vm) if vm else ["Not recorded in this file; see docs/evaluation.md."]
+    lines += ["", "## Limitations", "",
+              "- One actor set, mostly locomotion and gestures (walks, runs, turns, waves, bows, kicks, dances); "
+              "motions far from these (crawling, jumping, sitting) are out of distribution.",
+              "- The model sees the canonical 21-joint skeleton; other rigs are retargeted (fingers, twist bones "
+              "and props keep their own keys).", ""]
+    out = model.parent / "MODEL_CARD.md"
+    out.write_text("\n".join(lines))
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--model", type=pathlib.Path, default=DEFAULT_OUT)
+    print(write_card(ap.parse_args(argv).model))
+
+
+if __name__ == "__main__":
+    main()
