@@ -26,7 +26,7 @@ FACING_WINDOW = 30      # frames each side (±1 s at 30 Hz)
 # Mirror across the world YZ plane (x -> -x).  A joint's mirrored world rotation is
 # S @ R @ L where L flips local axes so the result is a proper rotation that is consistent
 # with FK of the skeleton's rest offsets (found from the offsets and, where they leave a
-# choice, from symmetric mocap: see tests/training/test_features.py).
+# choice, from symmetric mocap: see tests/runtime/test_motion.py).
 MIRROR_S = np.diag([-1.0, 1.0, 1.0])
 _LOCAL_FLIPS = {
     "Hips": (1, -1, 1), "Spine": (1, 1, -1), "Chest": (1, 1, -1), "Neck": (1, 1, -1), "Head": (1, 1, -1),

@@ -1,0 +1,57 @@
+"""Per-step blending rules of the runtime loop (spec §4.1, §5.3): lambda, contacts, smoothing.
+
+All functions are elementwise / batched numpy; shapes in the docstrings.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .kinematics import slerp_dir
+
+
+def bidirectional_lambda(elapsed, total, schedule: str = "quadratic", enabled: bool = True) -> np.ndarray:
+    """Goal-space weight lambda(x), x = clamp(elapsed / total, 0, 1) (spec §5.3 (4), §11 #3).
+
+    "quadratic": x^2 (the reference code); "smoothstep": 2x^2 for x < 1/2, else 1 - 2(1-x)^2.
+    enabled=False: 0 everywhere (no bi-directional control). Shapes broadcast.
+    """
+    x = np.clip(np.asarray(elapsed, np.float64) / np.asarray(total, np.float64), 0.0, 1.0)
+    if not enabled:
+        return np.zeros_like(x)
+    if schedule == "quadratic":
+        return x * x
+    if schedule == "smoothstep":
+        return np.where(x < 0.5, 2.0 * x * x, 1.0 - 2.0 * (1.0 - x) ** 2)
+    raise ValueError(f"unknown lambda schedule {schedule!r} (use 'quadratic' or 'smoothstep')")
+
+
+def skewed_smoothstep(x, power: float = 3.0, threshold: float = 0.5) -> np.ndarray:
+    """Smooth step through (threshold, threshold): t (x/t)^p below t, 1 - (1-t)((1-x)/(1-t))^p above; x in [0, 1].
+
+    With t = 1/2: 1/2 (2x)^p and 1 - 1/2 (2 - 2x)^p (spec §4.1).
+    """
+    x = np.asarray(x, np.float64)
+    lo = threshold * (np.clip(x, 0.0, threshold) / threshold) ** power
+    hi = 1.0 - (1.0 - threshold) * (np.clip(1.0 - x, 0.0, 1.0 - threshold) / (1.0 - threshold)) ** power
+    return np.where(x < threshold, lo, hi)
+
+
+def smooth_contacts(raw, power: float = 3.0, threshold: float = 0.5) -> np.ndarray:
+    """Predicted contacts (..., 5): clamp to [0, 1], then the skewed smooth step (spec §4.1)."""
+    return skewed_smoothstep(np.clip(np.asarray(raw, np.float64), 0.0, 1.0), power, threshold)
+
+
+def lerp(a, b, t):
+    """a + (b - a) t, t broadcasting over the trailing axis of a/b: pass t[..., None] for per-row weights."""
+    return a + (b - a) * t
+
+
+def smooth_position(prev_pos, vel, predicted, weight: float = 0.5, dt: float = 1.0 / 30.0):
+    """Velocity-integration smoothing (spec §5.3 (3)): lerp(prev + v dt, predicted, weight). (..., 3)."""
+    return lerp(prev_pos + vel * dt, predicted, weight)
+
+
+def blend_root(ego, goal, lam):
+    """Root from ego/goal (pos (B,3), unit fwd (B,3), vel (B,3)) with per-row lambda (B,): lerp, slerp, lerp."""
+    l3 = lam[:, None]
+    return lerp(ego[0], goal[0], l3), slerp_dir(ego[1], goal[1], lam), lerp(ego[2], goal[2], l3)

@@ -1,0 +1,128 @@
+"""The public in-betweening API: :class:`Inbetweener` fills gaps between key poses.
+
+    ib = Inbetweener.load()                       # the shipped model (or a path)
+    results = ib.fill([GapRequest(...), ...], fps=24)
+
+One ``fill`` call runs every gap together, one onnxruntime run per 30 Hz step
+(:mod:`.rollout`); each gap is then landed on its keys (:mod:`.landing`), its feet
+locked by IK where the model predicts contacts (:mod:`.ik`), and resampled to the
+requested fps (:mod:`.resample`). Bad requests raise InputError before any work;
+nothing non-finite is ever returned.
+"""
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from . import motion, quat
+from .errors import InferenceError, InputError
+from .gapsetup import build_setup, validate
+from .ik import apply_foot_ik
+from .kinematics import local_from_world
+from .landing import land
+from .resample import resample
+from .rollout import DT, rollout
+from .session import ModelSession
+from .skeleton import FPS, SKELETON
+from .types import FillOptions, GapRequest, GapResult
+
+
+class Inbetweener:
+    """Fills gaps with a loaded PhaseBetween model.
+
+    styles: style ids the model knows (without "AUTO"); info: the model's info dict (name, licence, fps, ...);
+    max_gap_s: the longest gap accepted; options: the default :class:`FillOptions`.
+    """
+
+    def __init__(self, session: ModelSession, options: FillOptions | None = None):
+        self.session = session
+        self.styles: tuple[str, ...] = tuple(session.styles)
+        self.info: dict = dict(session.info)
+        self.max_gap_s: float = float(self.info.get("max_gap_s", 10.0))
+        self.options = options or FillOptions()
+
+    @classmethod
+    def load(cls, path: str | os.PathLike | None = None, threads: int = 2,
+             options: FillOptions | None = None) -> "Inbetweener":
+        """Load and check a model (None = the shipped model). Raises ModelError / RuntimeUnavailableError."""
+        return cls(ModelSession(path, threads=threads), options)
+
+    def fill(self, requests: list[GapRequest], fps: float, progress=None,
+             options: FillOptions | None = None) -> list[GapResult]:
+        """Fill every gap; results in request order.
+
+        fps: the output frame rate (frames i / fps, i = 1..round(duration_s * fps) - 1 are returned);
+        progress: optional callable(done_steps, total_steps), once per 30 Hz step of the longest gap;
+        options: overrides ``self.options`` (see :class:`FillOptions`).
+        Raises InputError (bad request, nothing run), InferenceError (the model produced NaN/inf).
+        """
+        return [r for r, _ in self._fill(requests, fps, progress, options)]
+
+    def fill_debug(self, requests, fps, progress=None, options=None) -> list[tuple[GapResult, dict]]:
+        """Like :meth:`fill`, also returning per gap the 30 Hz motion before and after each post-pass:
+        dict with times, raw (rot, hips), landed (rot, hips), final (rot, hips), contacts, keys."""
+        return self._fill(requests, fps, progress, options)
+
+    # ------------------------------------------------------------------
+    def _fill(self, requests, fps, progress, options):
+        opts = options or self.options
+        try:
+            fps = float(fps)
+        except (TypeError, ValueError):
+            raise InputError(f"fps must be a positive number, got {fps!r}") from None
+        if not math.isfinite(fps) or fps <= 0:
+            raise InputError(f"fps must be a positive number, got {fps!r}")
+        requests = list(requests)
+        clean = [validate(r, i, fps, self.styles, self.max_gap_s) for i, r in enumerate(requests)]
+        run_idx = [i for i, c in enumerate(clean) if c.steps > 0]
+        setups = [build_setup(clean[i], self.styles) for i in run_idx]
+        rolled = dict(zip(run_idx, rollout(self.session.run, setups, opts, progress)))
+        bad = [i for i, r in rolled.items() if not r.finite]
+        if bad:
+            raise InferenceError(f"the model produced invalid values (NaN/inf) for gap(s) {bad}; nothing was "
+                                 "changed. Try keys closer together, a shorter gap or another style.")
+        out = []
+        for i, c in enumerate(clean):
+            out.append(self._finish(c, rolled.get(i), fps, opts, i))
+        return out
+
+    def _finish(self, c, r, fps, opts: FillOptions, index: int):
+        K = c.steps
+        times = np.arange(1, K + 1) * DT
+        if r is None:                                    # no 30 Hz frame inside: interpolate the keys
+            rot = np.zeros((0, SKELETON.n_joints, 4))
+            hips = np.zeros((0, 3))
+            contacts = np.zeros((0, len(SKELETON.contact_joints)))
+            raw = landed = (rot, hips)
+        else:
+            L = local_from_world(r.R)
+            rot = quat.unroll(np.concatenate([c.q0[None], quat.from_matrix(L)]), axis=0)[1:]
+            hips, contacts = r.hips, r.contacts
+            raw = (rot, hips)
+            if opts.landing:
+                rot, hips = land(rot, hips, times, c.q0, c.p0, c.q1, c.p1, c.duration, opts.landing_window_s, FPS)
+            landed = (rot, hips)
+            if c.foot_ik:
+                rot = apply_foot_ik(rot, hips, contacts, times, c.duration, r.root_fwd, opts.ik_fade_s,
+                                    opts.ik_threshold, opts.ik_release, opts.ik_max_offset)
+        key_c = [motion.contact_labels(quat.fk(q, p, SKELETON.offsets, SKELETON.parents)[0][None],
+                                       np.zeros((1, SKELETON.n_joints, 3)))[0] for q, p in ((c.q0, c.p0), (c.q1, c.p1))]
+        src_t = np.concatenate([[0.0], times, [c.duration]])
+        src_q = np.concatenate([c.q0[None], rot, c.q1[None]])
+        src_p = np.concatenate([c.p0[None], hips, c.p1[None]])
+        first, last = (contacts[:1], contacts[-1:]) if K else (key_c[0][None], key_c[1][None])
+        src_c = np.concatenate([first, contacts, last])
+        t_out = np.arange(1, c.n_out + 1) / fps
+        q, p, cc = resample(src_t, src_q, src_p, src_c, t_out)
+        q = quat.normalize(q)
+        cc = np.clip(cc, 0.0, 1.0)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(p)) and np.all(np.isfinite(cc))):
+            raise InferenceError(f"gap {index}: the post-processing produced invalid values; nothing was changed. "
+                                 "Try keys closer together or a shorter gap.")
+        result = GapResult(local_rot=q, hips_pos=p, contacts=cc, times_s=t_out)
+        debug = {"times": times, "raw": raw, "landed": landed, "final": (rot, hips), "contacts": contacts,
+                 "keys": (c.q0, c.p0, c.q1, c.p1), "duration": c.duration,
+                 "root_fwd": None if r is None else r.root_fwd}
+        return result, debug

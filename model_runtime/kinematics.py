@@ -1,0 +1,168 @@
+"""Quaternion-free batched math for the runtime hot path.
+
+Yaw-only character frames are stored as their horizontal unit forward vector
+``f (..., 3)`` (local +Z; y = 0), the same rotation as ``quat.yaw_from_forward(f)``.
+Joint world rotations are matrices ``(..., 3, 3)`` whose columns are the joint's
+local X, Y, Z axes (as ``quat.to_matrix``). Everything broadcasts over leading axes.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import quat
+from .skeleton import SKELETON
+
+EPS = 1e-8
+PARENTS = np.array(SKELETON.parents)
+CHILD_JOINTS = np.arange(1, SKELETON.n_joints)
+
+
+def _ancestors() -> np.ndarray:
+    """(J, J-1) 0/1: column k-1 is 1 for joint j when joint k (k >= 1) is j or one of its ancestors."""
+    a = np.zeros((SKELETON.n_joints, SKELETON.n_joints - 1))
+    for j in range(1, SKELETON.n_joints):
+        k = j
+        while k > 0:
+            a[j, k - 1] = 1.0
+            k = SKELETON.parents[k]
+    return a
+
+
+ANCESTORS = _ancestors()
+
+
+# ---------------------------------------------------------------- yaw frames
+def yaw_to_local(f: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """World vectors v (..., 3) into the yaw frame with forward f (..., 3) (rotation only)."""
+    fx, fz = f[..., 0:1], f[..., 2:3]
+    vx, vy, vz = v[..., 0:1], v[..., 1:2], v[..., 2:3]
+    return np.concatenate([fz * vx - fx * vz, vy, fx * vx + fz * vz], axis=-1)
+
+
+def yaw_from_local(f: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Yaw-frame vectors v (..., 3) to world (rotation only)."""
+    fx, fz = f[..., 0:1], f[..., 2:3]
+    vx, vy, vz = v[..., 0:1], v[..., 1:2], v[..., 2:3]
+    return np.concatenate([fz * vx + fx * vz, vy, fz * vz - fx * vx], axis=-1)
+
+
+def xz_to_local(f: np.ndarray, v2: np.ndarray) -> np.ndarray:
+    """World xz vectors (..., 2) into the yaw frame f (..., 3) -> (..., 2)."""
+    fx, fz = f[..., 0:1], f[..., 2:3]
+    vx, vz = v2[..., 0:1], v2[..., 1:2]
+    return np.concatenate([fz * vx - fx * vz, fx * vx + fz * vz], axis=-1)
+
+
+def xz_from_local(f: np.ndarray, v2: np.ndarray) -> np.ndarray:
+    """Yaw-frame xz vectors (..., 2) to world xz (..., 2)."""
+    fx, fz = f[..., 0:1], f[..., 2:3]
+    vx, vz = v2[..., 0:1], v2[..., 1:2]
+    return np.concatenate([fz * vx + fx * vz, fz * vz - fx * vx], axis=-1)
+
+
+def horizontal_unit(v: np.ndarray, fallback=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """Horizontal part of v (..., 3), normalised; ``fallback`` where it vanishes."""
+    h = v * _XZ
+    n = np.sqrt((h * h).sum(-1))[..., None]
+    if np.all(n > 1e-9):
+        return h / n
+    return np.where(n > 1e-9, h / np.maximum(n, 1e-12), np.asarray(fallback, dtype=np.float64))
+
+
+def forward_of(yaw_q: np.ndarray) -> np.ndarray:
+    """Yaw quaternions (..., 4) -> forward vectors (..., 3)."""
+    return horizontal_unit(quat.rotate(yaw_q, np.broadcast_to([0.0, 0.0, 1.0], yaw_q.shape[:-1] + (3,))))
+
+
+def yaw_quat(f: np.ndarray) -> np.ndarray:
+    """Forward vectors (..., 3) -> yaw quaternions (..., 4) (== quat.yaw_from_forward)."""
+    return quat.yaw_from_forward(f)
+
+
+# ---------------------------------------------------------------- directions
+_XZ = np.array([1.0, 0.0, 1.0])
+
+
+def unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.sqrt((v * v).sum(-1)), EPS)[..., None]
+
+
+def slerp_dir(a: np.ndarray, b: np.ndarray, t) -> np.ndarray:
+    """Spherical interpolation of unit vectors a, b (..., D) by t (broadcast over ...); unit result.
+
+    Nearly parallel vectors fall back to normalised lerp; exactly opposite ones keep a.
+    """
+    t = np.asarray(t, dtype=np.float64)[..., None]
+    d = np.clip((a * b).sum(-1)[..., None], -1.0, 1.0)
+    theta = np.arccos(d)
+    s = np.sin(theta)
+    ok = s > 1e-6
+    if np.all(ok):
+        r = (np.sin((1.0 - t) * theta) * a + np.sin(t * theta) * b) / s
+    else:
+        s_safe = np.where(ok, s, 1.0)
+        wa = np.where(ok, np.sin((1.0 - t) * theta) / s_safe, 1.0 - t)
+        wb = np.where(ok, np.sin(t * theta) / s_safe, t)
+        r = wa * a + wb * b
+    n = np.sqrt((r * r).sum(-1))[..., None]
+    if np.all(n > 1e-9):
+        return r / n
+    return np.where(n > 1e-9, r / np.maximum(n, 1e-12), a)
+
+
+# ---------------------------------------------------------------- joint rotations as matrices
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def look_matrix(forward: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3): local +Z -> forward, local +Y -> up (orthonormalised).
+
+    The matrix of ``quat.from_xform_axes(forward, up)``, including its degenerate-case choice.
+    """
+    z = unit(forward)
+    M = np.empty(z.shape + (3,))
+    x = cross(up, z)
+    xn = np.sqrt((x * x).sum(-1))[..., None]
+    bad = xn < 1e-6
+    if np.any(bad):
+        alt = cross(np.where(np.abs(z[..., :1]) < 0.9, [1.0, 0, 0], [0, 1.0, 0]), z)
+        x = np.where(bad, alt, x)
+        xn = np.sqrt((x * x).sum(-1))[..., None]
+    x = x / np.maximum(xn, EPS)
+    M[..., 0] = x
+    M[..., 2] = z
+    x0, x1, x2 = x[..., 0], x[..., 1], x[..., 2]
+    z0, z1, z2 = z[..., 0], z[..., 1], z[..., 2]
+    M[..., 0, 1] = z1 * x2 - z2 * x1
+    M[..., 1, 1] = z2 * x0 - z0 * x2
+    M[..., 2, 1] = z0 * x1 - z1 * x0
+    return M
+
+
+def fk_positions(world_R: np.ndarray, hips_pos: np.ndarray, offsets: np.ndarray = SKELETON.offsets) -> np.ndarray:
+    """Joint world positions (..., J, 3) from world rotations (..., J, 3, 3) and the Hips position (..., 3).
+
+    p_j = p_parent + R_parent @ offset_j, summed along the chain in one product (== quat.fk).
+    """
+    d = np.einsum("...jik,jk->...ji", world_R[..., PARENTS[1:], :, :], offsets[1:])
+    return hips_pos[..., None, :] + np.einsum("jk,...kc->...jc", ANCESTORS, d)
+
+
+def local_from_world(world_R: np.ndarray) -> np.ndarray:
+    """Parent-local rotation matrices (..., J, 3, 3) from world ones: L_j = R_parent^T R_j."""
+    out = np.empty_like(world_R)
+    out[..., 0, :, :] = world_R[..., 0, :, :]
+    out[..., 1:, :, :] = np.swapaxes(world_R[..., PARENTS[1:], :, :], -1, -2) @ world_R[..., 1:, :, :]
+    return out
+
+
+def world_from_local(local_R: np.ndarray) -> np.ndarray:
+    """World rotation matrices from parent-local ones (..., J, 3, 3) (loop over joints)."""
+    out = np.empty_like(local_R)
+    out[..., 0, :, :] = local_R[..., 0, :, :]
+    for j in range(1, local_R.shape[-3]):
+        out[..., j, :, :] = out[..., PARENTS[j], :, :] @ local_R[..., j, :, :]
+    return out

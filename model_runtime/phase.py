@@ -1,0 +1,51 @@
+"""Phase manifold buffer rules (spec §5.4 update, §5.7 interpolation).
+
+A phase channel is stored as a unit vector u = (sin 2 pi phi, cos 2 pi phi), an
+amplitude A and a frequency F (Hz); phi is in cycles. The gating input is A * u.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+TWO_PI = 2.0 * np.pi
+
+
+def phase_vector(phi) -> np.ndarray:
+    """Phase values (...) in cycles -> unit vectors (..., 2) = (sin 2 pi phi, cos 2 pi phi)."""
+    a = TWO_PI * np.asarray(phi, np.float64)
+    return np.stack([np.sin(a), np.cos(a)], axis=-1)
+
+
+def phase_value(u) -> np.ndarray:
+    """Unit vectors (..., 2) -> phase values in [0, 1) cycles."""
+    return np.mod(np.arctan2(u[..., 0], u[..., 1]) / TWO_PI, 1.0)
+
+
+def advance(u, shift_cycles) -> np.ndarray:
+    """Rotate phase vectors (..., 2) forward by shift (...) cycles: phi -> phi + shift."""
+    a = TWO_PI * np.asarray(shift_cycles, np.float64)
+    c, s = np.cos(a), np.sin(a)
+    return np.stack([u[..., 0] * c + u[..., 1] * s, u[..., 1] * c - u[..., 0] * s], axis=-1)
+
+
+def update(u, pred, dt: float = 1.0 / 30.0, stability: float = 0.5):
+    """DeepPhase update (spec §5.4) for stored vectors u (..., 2) and predictions pred (..., 4) = (x, y, a, f).
+
+    u_adv = u advanced by |f| dt cycles; u_new = slerp(u_adv, normalize(x, y), stability) (phase-value form:
+    phi_new = phi_adv + stability * wrap(phi_pred - phi_adv), wrap to (-1/2, 1/2]). A zero (x, y) keeps u_adv.
+    Returns u_new (..., 2), A = |a| (...), F = |f| (...).
+    """
+    A = np.abs(pred[..., 2])
+    F = np.abs(pred[..., 3])
+    u_adv = advance(u, F * dt)
+    x, y = pred[..., 0], pred[..., 1]
+    # signed angle from u_adv to (x, y) in (-pi, pi]: wrap(phi_pred - phi_adv) (0 when (x, y) = 0)
+    d = np.arctan2(x * u_adv[..., 1] - y * u_adv[..., 0], y * u_adv[..., 1] + x * u_adv[..., 0]) / TWO_PI
+    return advance(u_adv, stability * d), A, F
+
+
+def interpolate(u_prev, u_next, A_prev, A_next, F_prev, F_next, w):
+    """Samples between two keys (spec §5.7): rotate u_prev forward by w * Delta, Delta = (phi_next - phi_prev) mod 1;
+    lerp A and F. u_* (..., 2), A_*/F_* (...), w broadcast over (...). Returns u, A, F."""
+    delta = np.mod(phase_value(u_next) - phase_value(u_prev), 1.0)
+    return advance(u_prev, w * delta), A_prev + (A_next - A_prev) * w, F_prev + (F_next - F_prev) * w

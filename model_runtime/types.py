@@ -1,0 +1,57 @@
+"""Requests and results of :meth:`model_runtime.inbetween.Inbetweener.fill`, and the loop options.
+
+Internal frame: metres, right-handed, Y up; quaternions w-first; J = SKELETON.n_joints.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class GapRequest:
+    start_local_rot: np.ndarray      # (J, 4) canonical parent-local rotations at the start key, w-first
+    start_hips_pos: np.ndarray       # (3,) world position of the Hips at the start key, metres, internal Y-up
+    target_local_rot: np.ndarray     # (J, 4) at the target key
+    target_hips_pos: np.ndarray      # (3,)
+    duration_s: float                # time from the start key to the target key (seconds, any fps)
+    history_local_rot: np.ndarray | None = None  # (H, J, 4) motion before the start key at 30 Hz, oldest first,
+    history_hips_pos: np.ndarray | None = None   # (H, 3)   the last row is 1/30 s before the start key
+    path: np.ndarray | None = None   # (P, 3) world points from the start to the target root, by arc length
+    style: str = "AUTO"              # "AUTO" or one of Inbetweener.styles
+    tau: float = 0.0                 # 0 = fully autoregressive, 1 = follow `path` (ignored when path is None)
+    foot_ik: bool = True
+
+
+@dataclasses.dataclass(frozen=True)
+class GapResult:
+    local_rot: np.ndarray    # (N, J, 4) frames strictly inside the gap at the requested fps
+    hips_pos: np.ndarray     # (N, 3)
+    contacts: np.ndarray     # (N, 5) in [0, 1], order skeleton.CONTACT_JOINTS
+    times_s: np.ndarray      # (N,) seconds after the start key: i / fps, i = 1 .. N, N = round(duration_s * fps) - 1
+
+
+@dataclasses.dataclass(frozen=True)
+class FillOptions:
+    """Knobs of the runtime loop (spec §5-6); the defaults are the reference behaviour."""
+
+    bidirectional: bool = True          # False: lambda = 0 everywhere (the no-bidirectional ablation)
+    lambda_schedule: str = "quadratic"  # "quadratic" (x^2, the reference code) or "smoothstep" (2x^2 / 1-2(1-x)^2)
+    position_smoothing: float = 0.5     # hips = lerp(prev + v/30, predicted, this); 1 = no smoothing
+    contact_power: float = 3.0          # skewed smooth-step power of the predicted contacts
+    phase_stability: float = 0.5        # phase update: slerp weight toward the predicted phase
+    trajectory_correction: float = 1.0  # how much of the predicted future trajectory replaces the buffer
+    path_pulls_root: bool = True        # tau also pulls the character root onto the path (tau = 1: on it) and
+    #                                     the Hips' ground position toward its root-relative (ego) prediction;
+    #                                     False = the reference (tau only edits the trajectory the model sees)
+    landing: bool = True                # remove the residual at both keys
+    landing_window_s: float = 0.4       # ease-in length of the landing correction at each key
+    ik_fade_s: float = 0.2              # foot IK fades out over this time before the target / after the start
+    ik_release: float = 0.5             # per-frame decay of the foot-lock offset after a contact ends
+    ik_threshold: float = 0.5           # smoothed contact above which a foot is locked
+    ik_max_offset: float = 0.2          # a lock further than this (m) from the predicted foot is released
+
+    def __post_init__(self):
+        if self.lambda_schedule not in ("quadratic", "smoothstep"):
+            raise ValueError(f"lambda_schedule must be 'quadratic' or 'smoothstep', got {self.lambda_schedule!r}")

@@ -1,0 +1,172 @@
+"""Fixtures of the runtime tests: the tiny model, the model for quality tests, validation takes.
+
+Quality tests are marked ``@pytest.mark.needs_model``: they use the shipped model
+(``phasebetween_addon/models/phasebetween.onnx``) and FAIL with a message saying so
+when it is missing. ``PHASEBETWEEN_TEST_MODEL=tiny`` (or a path to a model) runs
+them on another model instead, to check that they execute; the tiny model has
+learnt nothing, so their quality assertions are expected to fail on it.
+"""
+from __future__ import annotations
+
+import os
+import pathlib
+import sys
+
+import numpy as np
+import pytest
+
+REPO = pathlib.Path(__file__).resolve().parents[2]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+MODEL_ENV = "PHASEBETWEEN_TEST_MODEL"
+WALK_TAKES = 6
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "needs_model: needs the trained (shipped) model; fails if it is missing")
+
+
+@pytest.fixture(scope="session")
+def tiny_model_path(tmp_path_factory) -> pathlib.Path:
+    """A tiny random model with the real layouts (tools/make_tiny_model.py)."""
+    import importlib.util
+
+    import onnx
+    spec = importlib.util.spec_from_file_location("make_tiny_model", REPO / "tools" / "make_tiny_model.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    path = tmp_path_factory.mktemp("models") / "tiny.onnx"
+    onnx.save(mod.build(hidden=32, experts=4, seed=0), str(path))
+    return path
+
+
+@pytest.fixture(scope="session")
+def tiny(tiny_model_path):
+    from model_runtime import Inbetweener
+    return Inbetweener.load(tiny_model_path, threads=1)
+
+
+def quality_model_path(tiny_path: pathlib.Path) -> pathlib.Path:
+    from model_runtime.session import default_model_path
+    choice = os.environ.get(MODEL_ENV, "")
+    if choice == "tiny":
+        return tiny_path
+    path = pathlib.Path(choice) if choice else default_model_path()
+    if not path.is_file():
+        pytest.fail(f"needs_model: the trained model is missing at {path}. Train and export it "
+                    f"(training/), or set {MODEL_ENV}=tiny (or a model path) to only check that this test runs.",
+                    pytrace=False)
+    return path
+
+
+@pytest.fixture(scope="session")
+def model(request, tiny_model_path):
+    """The model for quality tests (the shipped one unless PHASEBETWEEN_TEST_MODEL says otherwise)."""
+    from model_runtime import Inbetweener
+    return Inbetweener.load(quality_model_path(tiny_model_path), threads=2)
+
+
+@pytest.fixture(autouse=True)
+def _needs_model_guard(request):
+    if request.node.get_closest_marker("needs_model") is not None and "model" not in request.fixturenames:
+        pytest.fail("a test marked needs_model must use the `model` fixture", pytrace=False)
+
+
+def _prepared_dir():
+    from training.prepare import default_out
+    d = default_out()
+    return d if (d / "DONE").exists() else None
+
+
+def load_takes(names: list[str]) -> list[dict]:
+    """Canonical arrays (training/prepare.py keys std_*/mir_*) of the named takes: from the prepared cache,
+    else prepared now from the BVH files (training.data_access)."""
+    from training import prepare
+    d = _prepared_dir()
+    if d is None:
+        from training.data_access import dataset_root
+        root = dataset_root()
+        d = REPO / ".cache" / "runtime-test-takes" / prepare.code_fingerprint()
+        d.mkdir(parents=True, exist_ok=True)
+        takes = {t["name"]: t for t in prepare.find_takes(root) if t["name"] in set(names)}
+        for t in takes.values():
+            prepare.prepare_take(t, d)
+        res = []
+        for n in names:
+            with np.load(d / f"{n}.npz") as z:
+                res.append({k: z[k] for k in z.files})
+        return res
+    return prepare.load_prepared(d, names)
+
+
+def validation_names() -> list[str]:
+    split = REPO / "training" / "validation_split.txt"
+    return sorted(ln.strip() for ln in split.read_text().splitlines() if ln.strip() and not ln.startswith("#"))
+
+
+@pytest.fixture(scope="session")
+def walk_takes() -> list[dict]:
+    """A deterministic handful of validation walks (dataset-2 'walk' content, then dataset-1 walks)."""
+    names = validation_names()
+    walks = [n for n in names if n.startswith("dataset-2_walk_")] + \
+            [n for n in names if n.startswith("dataset-2_walk-turn")] + \
+            [n for n in names if n.startswith("dataset-1_walk")]
+    return load_takes(walks[:WALK_TAKES])
+
+
+@pytest.fixture(scope="session")
+def turn_takes() -> list[dict]:
+    """Validation walks along curved paths (dataset-2 walk-turn-left / -right), deterministic."""
+    names = validation_names()
+    left = [n for n in names if n.startswith("dataset-2_walk-turn-left_")][:3]
+    right = [n for n in names if n.startswith("dataset-2_walk-turn-right_")][:3]
+    return load_takes(left + right)
+
+
+@pytest.fixture(scope="session")
+def varied_takes() -> list[dict]:
+    """One validation take of each dataset-2 content (deterministic: the first by name)."""
+    names = [n for n in validation_names() if n.startswith("dataset-2_")]
+    seen, pick = set(), []
+    for n in names:
+        content = n.split("_")[1]
+        if content not in seen:
+            seen.add(content)
+            pick.append(n)
+    return load_takes(pick)
+
+
+def make_key_request(take: dict, start: int, length: int, **kw):
+    """GapRequest from frames start and start+length of a take (Hips position = world_pos of joint 0)."""
+    from model_runtime import GapRequest
+    q = take["std_local_rot"].astype(np.float64)
+    p = take["std_world_pos"][:, 0].astype(np.float64)
+    return GapRequest(q[start], p[start], q[start + length], p[start + length], length / 30.0, **kw)
+
+
+@pytest.fixture(scope="session")
+def key_request():
+    """make_key_request(take, start, length, **GapRequest fields) -> GapRequest between two frames of a take."""
+    return make_key_request
+
+
+def residuals_at_keys(res, req):
+    """Largest |vector part| of the rotation residual and |position residual| at the start and target keys,
+    continuing the returned frames one step (30 fps) to each key."""
+    from model_runtime import landing, quat
+    q0 = quat.normalize(np.asarray(req.start_local_rot, float))
+    q1 = quat.normalize(np.asarray(req.target_local_rot, float))
+    r = res.local_rot
+    c_end = landing.continue_rot(r[-2], r[-1], 1.0)
+    c_start = landing.continue_rot(r[1], r[0], 1.0)
+    rot_err = lambda a, b: np.max(np.abs(quat.hemisphere(quat.mul(a, quat.conj(b)))[..., 1:]))  # noqa: E731
+    p = res.hips_pos
+    return (rot_err(q1, c_end), np.max(np.abs(2 * p[-1] - p[-2] - req.target_hips_pos)),
+            rot_err(q0, c_start), np.max(np.abs(2 * p[0] - p[1] - req.start_hips_pos)))
+
+
+@pytest.fixture(scope="session")
+def key_residuals():
+    """residuals_at_keys(result, request) -> (rot_end, pos_end, rot_start, pos_start) largest residuals."""
+    return residuals_at_keys

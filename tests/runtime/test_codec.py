@@ -1,0 +1,122 @@
+"""The fast runtime codec and kinematics give the same numbers as features.py and quat.py."""
+from __future__ import annotations
+
+import numpy as np
+
+from model_runtime import codec, features, kinematics, quat
+from model_runtime.skeleton import SKELETON
+
+RNG = np.random.default_rng(7)
+J = SKELETON.n_joints
+
+
+def _q(*shape):
+    return quat.normalize(RNG.normal(size=shape + (4,)))
+
+
+def _yaw(B):
+    f = kinematics.horizontal_unit(RNG.normal(size=(B, 3)))
+    return f, quat.yaw_from_forward(f)
+
+
+def test_yaw_frame_matches_quaternion_rotation():
+    f, q = _yaw(5)
+    v = RNG.normal(size=(5, 3))
+    np.testing.assert_allclose(kinematics.yaw_to_local(f, v), quat.inv_rotate(q, v), atol=1e-12)
+    np.testing.assert_allclose(kinematics.yaw_from_local(f, v), quat.rotate(q, v), atol=1e-12)
+    np.testing.assert_allclose(kinematics.forward_of(q), f, atol=1e-12)
+
+
+def test_look_matrix_matches_from_xform_axes():
+    fwd, up = RNG.normal(size=(50, 3)), RNG.normal(size=(50, 3))
+    up[0] = fwd[0] * 2.0                      # degenerate: up parallel to forward
+    np.testing.assert_allclose(kinematics.look_matrix(fwd, up), quat.to_matrix(quat.from_xform_axes(fwd, up)),
+                               atol=1e-9)
+
+
+def test_fk_and_local_matrices_match_quat():
+    local = _q(3, J)
+    hips = RNG.normal(size=(3, 3))
+    wp, wr = quat.fk(local, hips, SKELETON.offsets, SKELETON.parents)
+    R = quat.to_matrix(wr)
+    np.testing.assert_allclose(kinematics.fk_positions(R, hips), wp, atol=1e-12)
+    np.testing.assert_allclose(kinematics.local_from_world(R), quat.to_matrix(local), atol=1e-12)
+    np.testing.assert_allclose(kinematics.world_from_local(quat.to_matrix(local)), R, atol=1e-12)
+
+
+def test_slerp_dir_is_spherical():
+    a = np.array([1.0, 0.0, 0.0])
+    b = np.array([0.0, 1.0, 0.0])
+    for t in (0.0, 0.25, 0.5, 1.0):
+        np.testing.assert_allclose(kinematics.slerp_dir(a, b, t), [np.cos(t * np.pi / 2), np.sin(t * np.pi / 2), 0],
+                                   atol=1e-12)
+
+
+def test_yaw_matrix_matches_yaw_quaternion():
+    f, q = _yaw(6)
+    np.testing.assert_allclose(codec.yaw_matrix(f), quat.to_matrix(q), atol=1e-12)
+
+
+def test_encode_input_matches_features():
+    B = 4
+    ef, er = _yaw(B)
+    gf, gr = _yaw(B)
+    wr, tr_ = _q(B, J), _q(B, J)
+    traj_pos, traj_fwd, traj_vel = (RNG.normal(size=(B, 13, 3)) for _ in range(3))
+    kw = dict(root_pos=RNG.normal(size=(B, 3)), goal_pos=RNG.normal(size=(B, 3)), time_to_target=RNG.uniform(0, 2, B),
+              style=np.eye(len(features.STYLES))[:B], pos=RNG.normal(size=(B, J, 3)), vel=RNG.normal(size=(B, J, 3)),
+              target_pos=RNG.normal(size=(B, J, 3)), contacts=RNG.uniform(size=(B, 7, 5)),
+              phase=RNG.normal(size=(B, 13, features.PHASE_CHANNELS, 2)))
+    ref = features.encode_input(root_rot=er, goal_rot=gr, rot=wr, target_rot=tr_, traj_pos=traj_pos,
+                                traj_fwd=traj_fwd, traj_vel=traj_vel, **kw)
+    tf, tu = features.axes(tr_)
+    w = codec.InputWriter(B + 3)
+    got = w.encode(B, M_root=codec.yaw_matrix(ef), M_goal=codec.yaw_matrix(gf), R=quat.to_matrix(wr),
+                   target_fwd=tf, target_up=tu, traj=np.concatenate([traj_pos, traj_fwd, traj_vel], -1), **kw)
+    np.testing.assert_allclose(got, ref, atol=2e-6)
+    assert np.shares_memory(w.state, w.X) and np.shares_memory(w.traj, w.X), "slots must be written in place"
+
+
+def test_decoders_match_features():
+    B = 3
+    Y = RNG.normal(size=(B, features.OUTPUT.size)).astype(np.float32)
+    (ef, er), (gf, gr), (nf, nr) = _yaw(B), _yaw(B), _yaw(B)
+    Me, Mg, Mn = codec.yaw_matrix(ef), codec.yaw_matrix(gf), codec.yaw_matrix(nf)
+    ep, gp, npos = RNG.normal(size=(B, 3)), RNG.normal(size=(B, 3)), RNG.normal(size=(B, 3))
+    ep[:, 1] = gp[:, 1] = npos[:, 1] = 0.0          # root frames sit on the ground
+    tp = RNG.normal(size=(B, J, 3))
+    ref = features.decode_root(Y, root_pos=ep, root_rot=er, goal_pos=gp, goal_rot=gr)
+    for mine, key in zip(codec.decode_root(Y, ep, Me, gp, Mg), ("ego", "goal")):
+        p, r, v = ref[key]
+        np.testing.assert_allclose(mine[:, 0], p, atol=1e-6)
+        np.testing.assert_allclose(kinematics.horizontal_unit(mine[:, 1]), kinematics.forward_of(r), atol=1e-6)
+        np.testing.assert_allclose(mine[:, 2], v, atol=1e-6)
+    ref = features.decode_traj(Y, next_root_pos=npos, next_root_rot=nr, goal_pos=gp, goal_rot=gr)
+    for mine, key in zip(codec.decode_traj(Y, npos, Mn, gp, Mg), ("ego", "goal")):
+        for i, b in enumerate(ref[key]):
+            np.testing.assert_allclose(mine[:, :, i], b, atol=1e-6)
+    ref = features.decode_pose(Y, next_root_pos=npos, next_root_rot=nr, goal_rot=gr, target_pos=tp)
+    for mine, key in zip(codec.decode_pose(Y, npos, Mn, Mg, tp), ("ego", "goal")):
+        for i, b in enumerate(ref[key]):
+            np.testing.assert_allclose(mine[:, i], b, atol=1e-6)
+
+
+def test_block_refuses_non_adjacent_slots():
+    import pytest
+    with pytest.raises(ValueError):
+        codec.block(features.INPUT, ("state.pos", "target.pos"))
+
+
+def test_encode_does_not_modify_its_inputs():
+    B = 2
+    buf = RNG.normal(size=(B, 61, 9))
+    keep = buf.copy()
+    f, _ = _yaw(B)
+    w = codec.InputWriter(B)
+    w.encode(B, root_pos=RNG.normal(size=(B, 3)), M_root=codec.yaw_matrix(f), goal_pos=RNG.normal(size=(B, 3)),
+             M_goal=codec.yaw_matrix(f), traj=buf[:, ::5], time_to_target=np.ones(B),
+             style=np.zeros((B, len(features.STYLES))), pos=np.zeros((B, J, 3)), R=np.zeros((B, J, 3, 3)),
+             vel=np.zeros((B, J, 3)), target_pos=np.zeros((B, J, 3)), target_fwd=np.zeros((B, J, 3)),
+             target_up=np.zeros((B, J, 3)), contacts=np.zeros((B, 7, 5)),
+             phase=np.zeros((B, 13, features.PHASE_CHANNELS, 2)))
+    np.testing.assert_array_equal(buf, keep)

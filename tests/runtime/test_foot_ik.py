@@ -1,0 +1,125 @@
+"""Foot IK: analytic two-bone leg IK, foot locking from the predicted contacts, keys still met."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from model_runtime import ik, quat
+from model_runtime.metrics import foot_skate
+from model_runtime.skeleton import LEG_CHAINS, SKELETON, TOE_JOINTS
+
+
+def _legs(take, frames):
+    q = quat.normalize(take["std_local_rot"][frames].astype(float))
+    wp, wr = quat.fk(q, take["std_world_pos"][frames, 0].astype(float), SKELETON.offsets, SKELETON.parents)
+    ch = np.array(LEG_CHAINS)
+    R = quat.to_matrix(wr)
+    return wp[:, ch[:, 0]], wp[:, ch[:, 1]], wp[:, ch[:, 2]], R[:, ch[:, 0]], R[:, ch[:, 1]]
+
+
+def _chain(a, Ra, Rb):
+    ch = np.array(LEG_CHAINS)
+    b = a + np.einsum("fkij,kj->fki", Ra, SKELETON.offsets[ch[:, 1]])
+    return b, b + np.einsum("fkij,kj->fki", Rb, SKELETON.offsets[ch[:, 2]])
+
+
+def test_two_bone_ik_reaches_keeps_lengths_and_knee_plane(walk_takes):
+    a, b, c, Ra, Rb = _legs(walk_takes[0], slice(0, 120))
+    hint = np.broadcast_to([0, 0, 1.0], a.shape)
+    Ra0, Rb0 = ik.two_bone_ik(a, b, c, c, Ra, Rb, hint)
+    np.testing.assert_allclose(Ra0, Ra, atol=1e-6)
+    np.testing.assert_allclose(Rb0, Rb, atol=1e-6)
+    # a target moved inside the knee plane, a little closer to the hip: reached, knee stays in the plane
+    n = np.cross(c - a, b - a)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    inplane = np.cross(n, c - a)
+    target = a + 0.93 * (c - a) + 0.04 * inplane / np.linalg.norm(inplane, axis=-1, keepdims=True)
+    Ra2, Rb2 = ik.two_bone_ik(a, b, c, target, Ra, Rb, hint)
+    b2, c2 = _chain(a, Ra2, Rb2)
+    np.testing.assert_allclose(c2, target, atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(b2 - a, axis=-1), np.linalg.norm(b - a, axis=-1), atol=1e-9)
+    np.testing.assert_allclose(np.sum((b2 - a) * n, -1), 0.0, atol=1e-6)
+    for R in (Ra2, Rb2):
+        np.testing.assert_allclose(np.swapaxes(R, -1, -2) @ R, np.broadcast_to(np.eye(3), R.shape), atol=1e-9)
+
+
+def test_two_bone_ik_saturates_smoothly_out_of_reach(walk_takes):
+    a, b, c, Ra, Rb = _legs(walk_takes[0], slice(30, 31))
+    d = (c - a) / np.linalg.norm(c - a, axis=-1, keepdims=True)
+    hint = np.broadcast_to([0, 0, 1.0], a.shape)
+    reach = np.linalg.norm(b - a, axis=-1) + np.linalg.norm(c - b, axis=-1)
+    prev = None
+    for s in np.linspace(0.85, 1.3, 46):
+        Ra2, Rb2 = ik.two_bone_ik(a, b, c, a + d * (s * reach)[..., None], Ra, Rb, hint)
+        _, c2 = _chain(a, Ra2, Rb2)
+        dist = np.linalg.norm(c2 - a, axis=-1)
+        assert np.all(dist <= 0.985 * reach + 1e-9)
+        if prev is not None:
+            assert np.all(np.linalg.norm(c2 - prev, axis=-1) < 0.02), "no snap near full extension"
+        prev = c2
+
+
+def test_lock_holds_a_planted_foot_then_releases_smoothly():
+    K = 12
+    ankle = np.zeros((K, 1, 3))
+    ankle[:, 0, 0] = np.arange(K) * 0.01                 # the model slides the foot 1 cm per frame
+    contact = np.zeros((K, 1))
+    contact[2:6] = 0.9
+    tgt = ik.lock_targets(ankle, contact, threshold=0.5, release=0.5)
+    np.testing.assert_allclose(tgt[:2], ankle[:2])
+    np.testing.assert_allclose(tgt[2:6, 0, 0], 0.02)      # planted where it touched down
+    off = tgt[6:, 0, 0] - ankle[6:, 0, 0]
+    np.testing.assert_allclose(off, (0.02 - 0.05) * 0.5 ** np.arange(1, K - 5))   # offset halves each frame
+
+
+def test_lock_is_released_when_the_model_moves_the_foot_away():
+    K = 40
+    ankle = np.zeros((K, 1, 3))
+    ankle[:, 0, 2] = np.arange(K) * 0.02
+    tgt = ik.lock_targets(ankle, np.ones((K, 1)), max_offset=0.2)
+    assert np.max(np.linalg.norm(tgt - ankle, axis=-1)) <= 0.2 + 0.02 + 1e-9
+    np.testing.assert_allclose(tgt[-1], ankle[-1], atol=1e-3), "released until the contact ends"
+
+
+def test_fade_is_zero_next_to_the_keys():
+    t = np.arange(1, 60) / 30
+    w = ik.fade_weights(t, 2.0, 0.2)
+    assert np.all(w[:2] == 0) and np.all(w[-2:] == 0) and np.all(w[10:-10] == 1.0)
+    assert np.all((w >= 0) & (w <= 1))
+
+
+def test_ik_keeps_keys_and_hips_and_changes_only_the_legs(tiny, walk_takes, key_request, key_residuals):
+    reqs = [key_request(t, 20, 45) for t in walk_takes[:3]]
+    on = tiny.fill(reqs, 30.0)
+    off = tiny.fill([dataclasses.replace(r, foot_ik=False) for r in reqs], 30.0)
+    legs = sorted({j for c in LEG_CHAINS for j in c})
+    others = [j for j in range(SKELETON.n_joints) if j not in legs]
+    for r, a, b in zip(reqs, on, off):
+        np.testing.assert_allclose(a.hips_pos, b.hips_pos)
+        np.testing.assert_allclose(np.abs(np.sum(a.local_rot[:, others] * b.local_rot[:, others], -1)), 1.0,
+                                   atol=1e-12)
+        rot_end, pos_end, rot_start, pos_start = key_residuals(a, r)
+        assert max(rot_end, rot_start) < 1e-6 and max(pos_end, pos_start) < 1e-9
+
+
+def _skate(results, grounds):
+    """Foot skate (cm/frame) of each result, judged against the floor of its real take (its lowest toe)."""
+    out = []
+    for res, g in zip(results, grounds):
+        wp = quat.fk(res.local_rot, res.hips_pos, SKELETON.offsets, SKELETON.parents)[0]
+        out.append(foot_skate(wp, ground=g))
+    return np.array(out)
+
+
+@pytest.mark.needs_model
+def test_ik_reduces_foot_skate_on_validation_walks(model, walk_takes, key_request):
+    gaps = [(t, s) for t in walk_takes for s in (10, 70) if s + 60 < len(t["std_local_rot"])]
+    reqs = [key_request(t, s, 60) for t, s in gaps]
+    grounds = [float(t["std_world_pos"][:, list(TOE_JOINTS), 1].min()) for t, _ in gaps]
+    with_ik = _skate(model.fill(reqs, 30.0), grounds)
+    without = _skate(model.fill([dataclasses.replace(r, foot_ik=False) for r in reqs], 30.0), grounds)
+    print(f"foot skate with IK {with_ik.mean():.3f}, without {without.mean():.3f} cm/frame")
+    assert with_ik.mean() < without.mean(), (f"skate with IK {with_ik.mean():.3f} vs without "
+                                             f"{without.mean():.3f} cm/frame; per gap {with_ik} vs {without}")

@@ -1,0 +1,105 @@
+"""Benchmark the runtime loop: ms per 30 Hz step at batch 1 and 16, and one 120-frame gap end to end.
+
+    python tools/bench_runtime.py [--model PATH] [--json PATH] [--threads 2] [--repeats 5]
+
+Prints and writes (with --json) ``ms_per_step_batch1``, ``ms_per_step_batch16``, ``gap120_s``
+(wall time of ``Inbetweener.fill`` for one 4 s gap at 30 fps: rollout, landing, foot IK, resampling)
+plus the model name, ``ms_per_step_network_batch1`` (onnxruntime alone) and the machine.
+Default model: the shipped one. Keys come from a prepared validation take when the
+training cache is there, else from a synthetic pose. Each number is the best of --repeats.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import platform
+import sys
+import time
+
+import numpy as np
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+from model_runtime import GapRequest, Inbetweener, quat  # noqa: E402
+from model_runtime.features import INPUT  # noqa: E402
+from model_runtime.gapsetup import build_setup, validate  # noqa: E402
+from model_runtime.rollout import rollout  # noqa: E402
+from model_runtime.skeleton import SKELETON  # noqa: E402
+
+STEPS = 60
+
+
+def _keys():
+    """(local_rot (F, J, 4), hips (F, 3), source) of a real take if the prepared cache exists, else synthetic."""
+    try:
+        from training.prepare import default_out, load_prepared
+        d = default_out()
+        names = [n.strip() for n in (REPO / "training" / "validation_split.txt").read_text().splitlines()
+                 if n.strip().startswith("dataset-2_walk_")]
+        if (d / "DONE").exists() and names:
+            t = load_prepared(d, names[:1])[0]
+            return t["std_local_rot"].astype(np.float64), t["std_world_pos"][:, 0].astype(np.float64), names[0]
+    except Exception:  # noqa: BLE001 - the benchmark also runs without the training cache
+        pass
+    F = 400
+    rng = np.random.default_rng(0)
+    q = quat.normalize(quat.identity((F, SKELETON.n_joints)) + 0.05 * rng.normal(size=(F, SKELETON.n_joints, 4)))
+    hips = np.stack([np.zeros(F), np.full(F, 0.93), np.arange(F) * 0.04], -1)
+    return q, hips, "synthetic"
+
+
+def _requests(q, hips, n, frames):
+    out = []
+    for b in range(n):
+        s = (13 * b) % max(1, len(q) - frames - 1)
+        out.append(GapRequest(q[s], hips[s], q[s + frames], hips[s + frames], frames / 30.0))
+    return out
+
+
+def _best(fn, repeats):
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--model", type=pathlib.Path, default=None)
+    ap.add_argument("--json", type=pathlib.Path, default=None)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--repeats", type=int, default=5)
+    a = ap.parse_args(argv)
+    ib = Inbetweener.load(a.model, threads=a.threads)
+    if ib.max_gap_s < 4.0:
+        print(f"note: the model's max_gap_s is {ib.max_gap_s:g} s; the 120-frame benchmark gap is allowed here")
+        ib.max_gap_s = 4.0
+    q, hips, source = _keys()
+    res = {"model": ib.info.get("name"), "model_path": str(ib.session.path), "keys": source,
+           "threads": a.threads, "machine": f"{platform.machine()} {platform.processor() or ''} "
+                                            f"{os.cpu_count()} logical CPUs".strip()}
+    for batch in (1, 16):
+        setups = [build_setup(validate(r, i, 30.0, ib.styles, ib.max_gap_s), ib.styles)
+                  for i, r in enumerate(_requests(q, hips, batch, STEPS + 1))]
+        t = _best(lambda: rollout(ib.session.run, setups, ib.options), a.repeats)
+        res[f"ms_per_step_batch{batch}"] = 1e3 * t / STEPS
+    X = np.zeros((1, INPUT.size), np.float32)
+    res["ms_per_step_network_batch1"] = 1e3 * _best(lambda: [ib.session.run(X) for _ in range(100)], a.repeats) / 100
+    req = _requests(q, hips, 1, 120)
+    res["gap120_s"] = _best(lambda: ib.fill(req, 30.0), a.repeats)
+    res["batch16_over_batch1"] = res["ms_per_step_batch16"] / res["ms_per_step_batch1"]
+    for k, v in res.items():
+        print(f"{k}: {v:.4f}" if isinstance(v, float) else f"{k}: {v}")
+    if a.json:
+        a.json.parent.mkdir(parents=True, exist_ok=True)
+        a.json.write_text(json.dumps(res, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
