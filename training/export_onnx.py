@@ -130,7 +130,10 @@ def main(argv=None):
         batch = vbank.sample(np.random.default_rng(3), 256)[0]
     except SystemExit:
         pass
-    export(a.run, a.out, metrics, batch, a.checkpoint)
+    out = export(a.run, a.out, metrics, batch, a.checkpoint)
+    if out.resolve() == DEFAULT_OUT.resolve():
+        from training.model_card import write_card
+        print(f"export: wrote {write_card(out)}")
 
 
 if __name__ == "__main__":

@@ -122,7 +122,10 @@ def _world(res):
 @pytest.mark.needs_model
 def test_style_changes_the_motion_measurably_and_auto_works(model, walk_takes, key_request, key_residuals):
     """On the same keys, each style moves the joints by more than 1 cm on average (mean over frames and
-    joints) relative to another style, and AUTO gives a motion that meets the keys."""
+    joints) relative to every other style, and AUTO gives a motion that meets the keys.
+
+    AUTO is not compared: it lets the model infer the style from the keys, so it may legitimately come
+    out close to one of the styles (on an 'active' walk it lands within 0.7 cm of 'feminine')."""
     base = [key_request(t, 20, 60) for t in walk_takes[:3]]
     styles = ("AUTO",) + model.styles
     out = {s: model.fill([dataclasses.replace(r, style=s) for r in base], 30.0) for s in styles}
@@ -133,7 +136,7 @@ def test_style_changes_the_motion_measurably_and_auto_works(model, walk_takes, k
     weak = []
     for s in model.styles:
         diffs = [np.mean(np.linalg.norm(_world(a) - _world(b), axis=-1))
-                 for other in styles if other != s for a, b in zip(out[s], out[other])]
+                 for other in model.styles if other != s for a, b in zip(out[s], out[other])]
         if np.min(diffs) > 0.01:
             continue
         weak.append(f"{s}: nearest other style differs by {100 * np.min(diffs):.2f} cm on average")
