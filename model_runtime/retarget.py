@@ -9,7 +9,11 @@ Public API (numpy only; the bpy side that fills these is ``phasebetween_addon/ri
         object_matrix (4, 4)          the armature object's matrix_world (moved/rotated/scaled objects work)
         connected    tuple[bool] | None  Bone.use_connect per bone (optional)
 
-    Retargeter(rig_map: rigs.RigMap, rest: RigRest)      # raises errors.InputError for a bad map
+    Retargeter(rig_map: rigs.RigMap, rest: RigRest, feet="aligned")   # raises errors.InputError for a bad map
+        feet: "aligned" (default): the rig's rest foot and toe bones point like the canonical ones;
+              "stance": the rig's rest feet stand flat on its floor, so they are read as the canonical
+              skeleton's planted feet (STANCE_PITCH_DEG); the model's planted feet then land flat
+              (no effect where reference_kind is "canonical_rest": the training skeleton itself)
         .to_canonical(pose_matrices (F, B, 4, 4)) -> (local_rot (F, J, 4), hips_pos (F, 3))
             pose_matrices: pose_bone.matrix (armature space) of ALL bones, rest.bone_names order.
             local_rot: canonical parent-local rotations (SKELETON order, w-first, unrolled over F);
@@ -99,6 +103,14 @@ def _twist_axes() -> dict[str, tuple[tuple[float, float, float], str]]:
 TWIST_AXES = _twist_axes()
 """Local axis of each canonical joint that points to the character's forward or left in a standing
 pose (checked against the training data by tests/runtime/test_retarget.py)."""
+
+STANCE_PITCH_DEG = {"Foot": 39.6, "Toes": 21.0}
+"""How far the canonical Foot (ankle -> Toes joint) and Toes (along its rest offset) point below the floor
+while the foot is planted (median over contact frames of the training takes; checked by
+tests/runtime/test_retarget_stance.py).  A rig's rest feet, flat on its floor, usually point less steeply
+(Mixamo about 30 and 0 degrees), so aligning bone directions would push its toes into the floor."""
+
+FEET_MODES = ("aligned", "stance")
 
 LEAF_AXIS_MAX_ANGLE = np.radians(60.0)
 """A leaf bone's own axis (head -> tail) is trusted as its direction only within this angle of the
@@ -190,6 +202,15 @@ def _frame(d: np.ndarray, r: np.ndarray, fallback: np.ndarray) -> np.ndarray:
     return np.stack([e1, e2, np.cross(e1, e2)], axis=-1)
 
 
+def _with_pitch(d: np.ndarray, up: np.ndarray, degrees: float) -> np.ndarray:
+    """d turned in its vertical plane to point ``degrees`` below the floor (d unchanged if it is vertical)."""
+    flat = d - np.dot(d, up) * up
+    if np.linalg.norm(flat) < 0.1 * np.linalg.norm(d):
+        return d
+    a = np.radians(degrees)
+    return np.cos(a) * _unit(flat) - np.sin(a) * up
+
+
 def canonical_rest_positions() -> np.ndarray:
     """(J, 3) joint positions of the training skeleton's rest pose (identity rotations), metres."""
     return quat.fk(quat.identity((_J,)), SKELETON.offsets[HIPS], SKELETON.offsets, SKELETON.parents)[0]
@@ -244,7 +265,10 @@ def _leg_length(pos_of) -> float:
 class Retargeter:
     """Converts poses of one armature to canonical poses and back (see module docstring)."""
 
-    def __init__(self, rig_map: RigMap, rest: RigRest):
+    def __init__(self, rig_map: RigMap, rest: RigRest, feet: str = "aligned"):
+        if feet not in FEET_MODES:
+            raise InputError(f"feet must be one of {FEET_MODES}, got {feet!r}")
+        self.feet = feet
         if rig_map.missing_required:
             raise InputError(f"The rig map has no bone for {', '.join(rig_map.missing_required)}. "
                              "Map these joints in the PhaseBetween panel (Rig) or choose another preset.")
@@ -319,6 +343,9 @@ class Retargeter:
             if d_user is None:                    # unmapped leaf: straight continuation of its parent
                 C[j] = C[SKELETON.parents[j]]
                 continue
+            part = name.split("_")[0]
+            if self.feet == "stance" and part in STANCE_PITCH_DEG:
+                d_user = _with_pitch(d_user, up, STANCE_PITCH_DEG[part])
             axis, sem = TWIST_AXES[name]
             F_user = _frame(d_user, semantic[sem], fallback[sem])
             F_loc = _frame(d_loc, np.array(axis), np.array(axis))

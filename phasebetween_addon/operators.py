@@ -119,17 +119,22 @@ class PHASEBETWEEN_OT_detect_rig(bpy.types.Operator):
     bl_label = "Detect Rig"
     bl_options = {"REGISTER", "UNDO"}
 
+    preset: bpy.props.EnumProperty(
+        name="Preset", description="Rig family whose bone names to look for (Auto-detect: the best match)",
+        items=rig_io.preset_items(), default=rig_io.AUTO_PRESET, options={"SKIP_SAVE"},
+    )
+
     def execute(self, context):
         obj = context.active_object
         try:
-            rig_map = rig_io.detect_rig_map(obj)
+            rig_map = rig_io.rig_map_for_preset(obj, self.preset)
         except PhaseBetweenError as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
         rig_io.store_rig_map(obj, rig_map)
         missing = rig_map.missing_required
         if missing:
-            self.report({"WARNING"}, f"Preset '{rig_map.preset}': pick bones for {', '.join(missing)}")
+            self.report({"WARNING"}, f"Preset '{rig_map.preset}': pick bones for {', '.join(missing)} in the Rig panel")
         else:
             self.report({"INFO"}, f"Rig mapped with preset '{rig_map.preset}'")
         return {"FINISHED"}

@@ -70,18 +70,40 @@ class PHASEBETWEEN_PT_rig(bpy.types.Panel):
         obj = context.active_object
         store = obj.data.phasebetween_rig
         layout = self.layout
+        row = layout.row(align=True)
+        row.operator("phasebetween.detect_rig", icon="VIEWZOOM")
+        row.operator_menu_enum("phasebetween.detect_rig", "preset", text="", icon="DOWNARROW_HLT")
         if not store.preset:
             detected = rig_io.detect_rig_map(obj)
-            layout.label(text=f"Auto-detected: {detected.preset}", icon="INFO")
-            if detected.missing_required:
-                layout.label(text="Missing: " + ", ".join(detected.missing_required), icon="ERROR")
-            layout.operator("phasebetween.detect_rig", text="Store and Edit")
+            layout.label(text=f"Auto-detected: {detected.preset} (not stored yet)", icon="INFO")
+            _draw_missing(layout, detected.missing_required, [])
+            layout.label(text="Detect stores the map here, one editable bone per joint.")
             return
+        missing, absent = rig_io.rig_map_issues(obj)
         layout.label(text=f"Preset: {store.preset}")
-        layout.operator("phasebetween.detect_rig", icon="VIEWZOOM")
+        _draw_missing(layout, missing, absent)
+        flagged = set(missing) | {j for j, _b in absent}
+        required = set(rig_io.rigs.REQUIRED_JOINTS)
         col = layout.column(align=True)
         for item in store.joints:
-            col.prop_search(item, "bone", obj.data, "bones", text=item.joint)
+            row = col.row(align=True)
+            row.alert = item.joint in flagged
+            label = item.joint if item.joint in required else f"{item.joint} (optional)"
+            row.prop_search(item, "bone", obj.data, "bones", text=label)
+
+
+def _draw_missing(layout, missing, absent) -> None:
+    """Required joints without a bone and names of bones that do not exist, in red."""
+    if not missing and not absent:
+        return
+    box = layout.box()
+    box.alert = True
+    if missing:
+        box.label(text="Required joints without a bone:", icon="ERROR")
+        for line in _wrap(", ".join(missing), 40):
+            box.label(text=line)
+    for joint, bone in absent:
+        box.label(text=f"{joint}: no bone named '{bone}'", icon="ERROR")
 
 
 def draw_key_menu(self, _context):

@@ -13,7 +13,9 @@ from typing import Callable
 import numpy as np
 
 from . import armature_io, fcurve_io, gaps, path_sampling, rig_io, rotation_channels
-from .runtime_bridge import GapRequest, InputError, load_inbetweener, skeleton
+from .runtime_bridge import GapRequest, InputError, load_inbetweener, runtime_module, skeleton
+
+path_fit = runtime_module("path")
 
 HISTORY_S = 1.0
 """Motion before the start key handed to the model where the action has it (seconds)."""
@@ -114,7 +116,9 @@ def _requests(fcurves, rig, retargeter, gap_list, fps, settings, path_world, fir
     if path_world is not None:
         hips_world = retargeter.points_from_canonical(hips_pos)
         cut = path_sampling.gap_paths(path_world, hips_world[0::2], hips_world[1::2], PATH_SAMPLES)
-        paths = [retargeter.points_to_canonical(p) for p in cut]
+        # each gap's stretch, on the floor, bent to run from the start key's root to the target key's
+        paths = [path_fit.fit_path(retargeter.points_to_canonical(p), hips_pos[2 * g], hips_pos[2 * g + 1],
+                                   PATH_SAMPLES) for g, p in enumerate(cut)]
     requests = []
     for g, (a, b) in enumerate(gap_list):
         history = _history_frames(a, fps, first_key, gap_list)
@@ -202,7 +206,8 @@ def inbetween(obj, scene, settings: InbetweenSettings, progress: Callable[[int, 
         curve = bpy.data.objects.get(settings.path_object)
         if curve is None:
             raise InputError(f"Path object '{settings.path_object}' does not exist.")
-        path_world = rig_io.curve_world_points(curve, depsgraph)
+        if settings.tau > 0:  # at tau 0 the path is ignored (not even sampled)
+            path_world = rig_io.curve_world_points(curve, depsgraph)
     fps = scene_fps(scene)
     model = load_inbetweener(settings.model_path, settings.threads)
     _check_model_limits(model, gap_list, fps, settings.style)

@@ -46,11 +46,19 @@ def style_items(_self, _context):
 class PHASEBETWEEN_PG_settings(bpy.types.PropertyGroup):
     style: bpy.props.EnumProperty(name="Style", description="Motion style of the in-between", items=style_items)
     tau: bpy.props.FloatProperty(
-        name="Path Blend", description="0: the model moves freely; 1: the character follows the path curve",
+        name="Path Blend",
+        description=("0: the model moves freely and the path curve is ignored; "
+                     "1: the character's root follows the path curve"),
         subtype="FACTOR", min=0.0, max=1.0, default=0.5,
     )
     path: bpy.props.PointerProperty(
-        name="Path", description="Curve the character's root should follow during the gap",
+        name="Path",
+        description=(
+            "Bezier or NURBS curve the character's root (hips on the floor) follows during the gap, by Path Blend. "
+            "It is laid on the floor, walked from its end nearer the first key, and stretched or squeezed along "
+            "itself so it starts at the first key's root and ends at the second key's: keys never move, a curve "
+            "shorter, longer or beside the keys keeps its bends"
+        ),
         type=bpy.types.Object, poll=is_curve_object,
     )
     foot_ik: bpy.props.BoolProperty(

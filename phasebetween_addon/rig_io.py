@@ -5,6 +5,8 @@
     apply_pose_matrices(obj, pose (B, 4, 4), bone_names=None)     # set matrix_basis of all bones (preview/tests)
     load_rig_map(obj) -> rigs.RigMap | None                        # what is stored on obj.data
     store_rig_map(obj, rig_map)                                    # writes obj.data.phasebetween_rig
+    rig_map_for_preset(obj, preset) -> rigs.RigMap                 # "AUTO" = detect, else a named preset
+    rig_map_issues(obj) -> (missing_required, absent_bones)         # what the Rig panel flags in red
     ensure_rig_map(obj) -> rigs.RigMap                             # stored map, or auto-detect + store
     make_retargeter(obj, bone_names=None) -> retarget.Retargeter   # ensure_rig_map + read_rig_rest
     curve_world_points(curve_obj, depsgraph=None) -> (P, 3)        # world space, Blender units, Z up
@@ -93,9 +95,18 @@ def apply_pose_matrices(obj, pose: np.ndarray, bone_names=None) -> None:
 
 
 # ------------------------------------------------------------------ rig map storage
+def _bone_edited(self, _context):
+    """A joint's bone was edited (panel or Python): the map is no longer a preset's."""
+    owner = getattr(self.id_data, "phasebetween_rig", None)
+    if owner is not None and owner.preset and owner.preset != "custom":
+        owner.preset = "custom"
+
+
 class PHASEBETWEEN_PG_rig_joint(bpy.types.PropertyGroup):
     joint: bpy.props.StringProperty(name="Joint", description="Canonical joint of the model's skeleton")
-    bone: bpy.props.StringProperty(name="Bone", description="Bone of this armature that plays the joint (empty: none)")
+    bone: bpy.props.StringProperty(
+        name="Bone", update=_bone_edited,
+        description="Bone of this armature that plays the joint (empty: none; required joints must be mapped)")
 
 
 class PHASEBETWEEN_PG_rig_map(bpy.types.PropertyGroup):
@@ -147,6 +158,38 @@ def store_rig_map(obj, rig_map: "rigs.RigMap") -> None:
 
 def detect_rig_map(obj) -> "rigs.RigMap":
     return rigs.detect([b.name for b in _armature(obj).bones])
+
+
+AUTO_PRESET = "AUTO"
+
+
+def rig_map_for_preset(obj, preset: str = AUTO_PRESET) -> "rigs.RigMap":
+    """The rig map of a named preset (``rigs.PRESETS``) for this armature; ``"AUTO"``: the best-matching one."""
+    if preset == AUTO_PRESET:
+        return detect_rig_map(obj)
+    try:
+        return rigs.map_with_preset(preset, [b.name for b in _armature(obj).bones])
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+
+
+def preset_items() -> list[tuple[str, str, str]]:
+    """EnumProperty items: Auto-detect, then every known rig family."""
+    return [(AUTO_PRESET, "Auto-detect", "Pick the rig family whose bone names match best")] + [
+        (p.name, p.label, f"Map the joints with the {p.label} name table") for p in rigs.PRESETS]
+
+
+def rig_map_issues(obj) -> tuple[list[str], list[tuple[str, str]]]:
+    """Problems of the stored map: required joints without a bone (skeleton order), and (joint, bone)
+    pairs naming a bone the armature does not have.  Nothing stored: both empty."""
+    store = _armature(obj).phasebetween_rig
+    if not store.preset:
+        return [], []
+    bones = obj.data.bones
+    mapped = {it.joint: it.bone for it in store.joints}
+    missing = [j for j in rigs.REQUIRED_JOINTS if not mapped.get(j)]
+    absent = [(it.joint, it.bone) for it in store.joints if it.bone and it.bone not in bones]
+    return missing, absent
 
 
 def ensure_rig_map(obj) -> "rigs.RigMap":

@@ -1,4 +1,10 @@
-"""Fixtures of the add-on tests: the add-on registered from the repository, a real tiny ONNX model."""
+"""Fixtures of the add-on tests: the add-on registered from the repository, a real tiny ONNX model.
+
+Quality tests are marked ``@pytest.mark.needs_model`` and take the ``quality_model`` fixture: the
+shipped model (``phasebetween_addon/models/phasebetween.onnx``); they FAIL saying so when it is
+missing. ``PHASEBETWEEN_TEST_MODEL=tiny`` (or a model path) runs them on another model, to check that
+they execute (the tiny model has learnt nothing: their quality assertions are expected to fail on it).
+"""
 from __future__ import annotations
 
 import os
@@ -9,6 +15,11 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
+MODEL_ENV = "PHASEBETWEEN_TEST_MODEL"
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "needs_model: needs the trained (shipped) model; fails if it is missing")
 
 
 def _python_with_onnx() -> str | None:
@@ -72,3 +83,27 @@ def linux_zip(tiny_model, tmp_path_factory) -> Path:
     """The linux-x64 extension zip, shipping the tiny model."""
     root = tmp_path_factory.mktemp("build")
     return build_zip(tiny_model, root / "dist", root / "stage")
+
+
+@pytest.fixture()
+def quality_model(addon, tiny_model) -> str:
+    """Model file for quality tests: the shipped one unless PHASEBETWEEN_TEST_MODEL says otherwise."""
+    from phasebetween_addon import runtime_bridge
+
+    choice = os.environ.get(MODEL_ENV, "")
+    if choice == "tiny":
+        path = Path(tiny_model)
+    else:
+        path = Path(choice) if choice else Path(runtime_bridge.runtime_module("session").default_model_path())
+    if not path.is_file():
+        pytest.fail(f"needs_model: the trained model is missing at {path}. Train and export it (training/), "
+                    f"or set {MODEL_ENV}=tiny (or a model path) to only check that this test runs.", pytrace=False)
+    runtime_bridge.forget_model()
+    yield str(path)
+    runtime_bridge.forget_model()
+
+
+@pytest.fixture(autouse=True)
+def _needs_model_guard(request):
+    if request.node.get_closest_marker("needs_model") is not None and "quality_model" not in request.fixturenames:
+        pytest.fail("a test marked needs_model must use the `quality_model` fixture", pytrace=False)

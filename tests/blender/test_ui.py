@@ -121,13 +121,12 @@ def test_operator_uses_the_armature_settings(rig, model, tiny_model):
     (request,), _, _ = calls[0]
     assert (request.style, request.tau, request.foot_ik) == ("elderly", 0.75, False)
     assert request.path is not None and request.path.shape[1] == 3 and len(request.path) >= 2
-    from phasebetween_addon import armature_io
-
-    rig_desc = armature_io.describe_rig(rig)
-    retargeter = armature_io.retargeter_for(rig, rig_desc)
-    ends = retargeter.points_from_canonical(request.path[[0, -1]])
-    ends = ends[np.argsort(ends[:, 1])]
-    np.testing.assert_allclose(ends, [(0.0, 5.0, 0.0), (0.0, 7.0, 0.0)], atol=1e-5)
+    # the curve is bent onto the keys (model_runtime.path.fit_path): it runs from root to root, on the floor
+    roots = np.array([request.start_hips_pos, request.target_hips_pos])
+    roots[:, 1] = 0.0
+    np.testing.assert_allclose(request.path[[0, -1]], roots, atol=1e-9)
+    along = (request.path - roots[0]) @ (roots[1] - roots[0]) / np.sum((roots[1] - roots[0]) ** 2)
+    np.testing.assert_allclose(request.path, roots[0] + along[:, None] * (roots[1] - roots[0]), atol=1e-9)  # straight
 
 
 def test_progress_is_reported_headless(rig, model, tiny_model, monkeypatch):
