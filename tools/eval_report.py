@@ -1,0 +1,176 @@
+"""Evaluate on the validation split, with history and cold start, and write docs/evaluation.md + plots.
+
+    python tools/eval_report.py [--model PATH] [--model-no-phase PATH] [--lengths 5,15,...]
+        [--limit N] [--from-json docs/evaluation.json] [--methods ...] [--cold-methods ...]
+
+Runs tools/evaluate.py's evaluation on the validation takes (the names in
+training/validation_split.txt, read from training.data_access.dataset_root()) in both
+modes, in one process, then writes docs/evaluation.json (both result dicts),
+docs/img/eval_metrics.png (every metric against transition length),
+docs/img/eval_walk_strip.png (a walk transition: ground truth, model, interpolation) and
+docs/evaluation.md. The baselines do not depend on the mode, so they run once. The
+hand-written summary between the SUMMARY markers of an existing docs/evaluation.md is kept.
+``--from-json`` only regenerates the page and the metric plot from saved results.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+from tools import evaluate as ev  # noqa: E402
+from tools.evaluation import data, methods, plots, report, scoring  # noqa: E402
+from tools.evaluation.normalisation import load_norm_stats, validation_folder, validation_names  # noqa: E402
+from tools.evaluation.progress import Progress  # noqa: E402
+
+DOCS = REPO / "docs"
+SUMMARY_START, SUMMARY_END = "<!-- SUMMARY:START -->", "<!-- SUMMARY:END -->"
+PLACEHOLDER = ("> **Pending — to be finalised by the lead from the numbers below.** Where the model wins "
+               "and loses against interpolation and Bezier, with and without history, and what each "
+               "ablation changes.")
+STRIP_LENGTH = 60
+
+
+def kept_summary(md_path: Path) -> str:
+    """The text between the SUMMARY markers of an existing report, else the placeholder."""
+    if md_path.is_file():
+        m = re.search(re.escape(SUMMARY_START) + r"\n(.*?)\n" + re.escape(SUMMARY_END),
+                      md_path.read_text(encoding="utf-8"), re.S)
+        if m and m.group(1).strip():
+            return m.group(1).strip()
+    return PLACEHOLDER
+
+
+def walk_window(takes, n: int):
+    """(windows, index) of a straight-walk window: the middle window of the first take named *_walk_normal_*,
+    else *_walk_*, else any take, that has a window of length n."""
+    for pattern in (r"_walk_normal_", r"(^|_)walk_", r""):
+        for t in takes:
+            if re.search(pattern, Path(t.name).name):
+                w = data.make_windows([t], n)
+                if len(w):
+                    return w, len(w) // 2
+    return None, None
+
+
+def strip_figure(takes, models, path: Path) -> str:
+    """Draws the walk strip (model with history); returns its caption ('' if no window fits)."""
+    w, i = walk_window(takes, STRIP_LENGTH)
+    if w is None or models.get("main") is None:
+        return ""
+    one = data.Windows(w.n, w.local_rot[i:i + 1], w.hips_pos[i:i + 1], w.floor[i:i + 1], w.take[i:i + 1],
+                       w.start[i:i + 1], w.labels[i:i + 1])
+    rows = [("ground truth", one.local_rot[0], one.hips_pos[0])]
+    for label, fn in (("model", lambda x: methods.run_model(models["main"], x, methods.ModelSetting("main", True))),
+                      ("interpolation", methods.interp)):
+        rot, hips = fn(one)
+        lr, hp = one.with_transition(rot, hips)
+        rows.append((label, lr[0], hp[0]))
+    take, frame = one.labels[0].rsplit("@", 1)
+    plots.stick_strip(rows, one, 0, path, every=6,
+                      title=f"{take}, frames {int(frame) + data.START_KEY}–{int(frame) + one.target} "
+                            f"(N = {one.n}), every 6th frame")
+    return (f"`{take}`, a gap of {one.n + 1} frames from frame {int(frame) + data.START_KEY}; side view, "
+            "every 6th frame, keys in black, generated frames coloured from early (purple) to late (yellow). "
+            "The model ran with history.")
+
+
+def run(a) -> tuple[dict, dict, str]:
+    lengths = ev.parse_lengths(a.lengths)
+    names = validation_names()
+    takes = data.load_takes(validation_folder(), names=names)
+    stats = load_norm_stats(a.norm_stats)
+    no_phase = a.model_no_phase or (ev.NO_PHASE_DEFAULT if ev.NO_PHASE_DEFAULT.is_file() else None)
+    models = ev.load_models(a.model, no_phase, True, True, a.threads)
+    hist_methods = ev.available_methods(models, ev.parse_methods(a.methods))
+    cold_methods = ev.available_methods(models, ev.parse_methods(a.cold_methods))
+    cold_methods = [m for m in cold_methods if m in ev.MODEL_METHODS]
+    n_model = sum(m in ev.MODEL_METHODS for m in hist_methods) + len(cold_methods)
+    prog = Progress(ev.planned_frames(takes, lengths, a.limit, n_model), prefix="eval_report")
+    t0 = time.monotonic()
+    print(f"eval_report: {len(takes)} validation takes, lengths {lengths}; with history: {hist_methods}; "
+          f"cold start: {cold_methods}", file=sys.stderr)
+    results = {"history": ev.evaluate(takes, lengths, stats, models, True, hist_methods, a.limit, progress=prog)}
+    cold = ev.evaluate(takes, lengths, stats, models, False, cold_methods, a.limit, progress=prog)
+    for n, entry in cold["lengths"].items():   # the baselines ignore the mode: reuse them
+        for b in ("interp", "bezier"):
+            if b in results["history"]["lengths"][n]:
+                entry[b] = results["history"]["lengths"][n][b]
+    cold["methods"] = cold_methods + [b for b in ("interp", "bezier") if b in hist_methods]
+    results["cold_start"] = cold
+    prog.finish()
+    a.img_dir.mkdir(parents=True, exist_ok=True)
+    caption = strip_figure(takes, models, a.img_dir / "eval_walk_strip.png")
+    info = {"model": ev.shown_path(models["main"].session.path),
+            "model_name": models["main"].info.get("name"),
+            "trained_max_gap_frames": models["main"].info.get("trained_max_gap_frames"),
+            "model_no_phase": ev.shown_path(models["no_phase"].session.path) if models["no_phase"] else None,
+            "norm_stats": ev.shown_path(a.norm_stats or ev.NORM_STATS_PATH), "limit": a.limit,
+            "seconds": round(time.monotonic() - t0), "strip_caption": caption,
+            "machine": f"{os.cpu_count()} CPU cores, onnxruntime with {a.threads} threads"}
+    return results, info, caption
+
+
+def write_page(results: dict, info: dict, a) -> None:
+    a.img_dir.mkdir(parents=True, exist_ok=True)
+    plots.metric_curves(results, a.img_dir / "eval_metrics.png", scoring.METRICS,
+                        info.get("trained_max_gap_frames") or 60)
+    rel = lambda p: os.path.relpath(p, a.out.parent).replace(os.sep, "/")  # noqa: E731
+    images = {"metrics": rel(a.img_dir / "eval_metrics.png")}
+    if (a.img_dir / "eval_walk_strip.png").is_file() and info.get("strip_caption"):
+        images["strip"] = rel(a.img_dir / "eval_walk_strip.png")
+    summary = f"{SUMMARY_START}\n{kept_summary(a.out)}\n{SUMMARY_END}"
+    a.out.write_text(report.markdown(results, images, info, summary), encoding="utf-8")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    ap.add_argument("--model", type=Path, help="model .onnx (default: the shipped model)")
+    ap.add_argument("--model-no-phase", type=Path, help="no-phase ablation model (default: "
+                    f"{ev.shown_path(ev.NO_PHASE_DEFAULT)} if present)")
+    ap.add_argument("--lengths", default=",".join(map(str, ev.DEFAULT_LENGTHS)))
+    ap.add_argument("--limit", type=int, help="at most this many windows per length (quick look)")
+    ap.add_argument("--methods", default=",".join(ev.ALL_METHODS),
+                    help="methods run with history (add model_pure for the raw rollout)")
+    ap.add_argument("--cold-methods", default="model,model_no_bidir,model_no_phase",
+                    help="model methods also run cold")
+    ap.add_argument("--norm-stats", type=Path)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=DOCS / "evaluation.md")
+    ap.add_argument("--img-dir", type=Path, default=DOCS / "img")
+    ap.add_argument("--json", type=Path, default=DOCS / "evaluation.json")
+    ap.add_argument("--from-json", type=Path, help="skip the evaluation; rebuild the page from this file")
+    return ap
+
+
+def main(argv=None) -> int:
+    a = build_parser().parse_args(argv)
+    if a.from_json:
+        saved = json.loads(a.from_json.read_text(encoding="utf-8"))
+        write_page(saved["results"], saved["info"], a)
+        print(f"eval_report: wrote {ev.shown_path(a.out)} from {ev.shown_path(a.from_json)}")
+        return 0
+    try:
+        results, info, _ = run(a)
+    except (data.DataError, FileNotFoundError, ValueError) as e:
+        raise SystemExit(f"eval_report: {e}")
+    a.json.parent.mkdir(parents=True, exist_ok=True)
+    a.json.write_text(json.dumps({"info": info, "results": results}, indent=1) + "\n", encoding="utf-8")
+    write_page(results, info, a)
+    print(ev.summary_table(results["history"]))
+    print(f"eval_report: wrote {ev.shown_path(a.out)}, {ev.shown_path(a.json)} and plots in "
+          f"{ev.shown_path(a.img_dir)} ({info['seconds']} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,8 @@
+"""Evaluation of PhaseBetween against ground truth and baselines (numpy + onnxruntime, no torch).
+
+Used by ``tools/evaluate.py`` (one folder of BVH takes -> JSON) and
+``tools/eval_report.py`` (the validation split -> docs/evaluation.md + plots).
+Modules: ``data`` (takes and test windows), ``methods`` (baselines and model
+rollouts), ``scoring`` (metrics per method), ``normalisation`` (L2P statistics),
+``dump`` (BVH export), ``progress`` (text progress bar), ``plots`` and ``report``.
+"""
