@@ -10,7 +10,8 @@ docs/img/eval_metrics.png (every metric against transition length),
 docs/img/eval_walk_strip.png (a walk transition: ground truth, model, interpolation) and
 docs/evaluation.md. The baselines do not depend on the mode, so they run once. The
 hand-written summary between the SUMMARY markers of an existing docs/evaluation.md is kept.
-``--from-json`` only regenerates the page and the metric plot from saved results.
+``--from-json`` only regenerates the page and the metric plot from saved results;
+``--add-to-json`` runs only the methods named and adds them to the saved results.
 """
 from __future__ import annotations
 
@@ -83,7 +84,7 @@ def strip_figure(takes, models, path: Path) -> str:
             "The model ran with history.")
 
 
-def run(a) -> tuple[dict, dict, str]:
+def run(a, draw_strip: bool = True) -> tuple[dict, dict, str]:
     lengths = ev.parse_lengths(a.lengths)
     names = validation_names()
     takes = data.load_takes(validation_folder(), names=names)
@@ -91,11 +92,11 @@ def run(a) -> tuple[dict, dict, str]:
     no_phase = a.model_no_phase or (ev.NO_PHASE_DEFAULT if ev.NO_PHASE_DEFAULT.is_file() else None)
     models = ev.load_models(a.model, no_phase, True, True, a.threads)
     hist_methods = ev.available_methods(models, ev.parse_methods(a.methods))
-    cold_methods = ev.available_methods(models, ev.parse_methods(a.cold_methods))
+    cold_methods = ev.available_methods(models, ev.parse_methods(a.cold_methods, allow_empty=True))
     cold_methods = [m for m in cold_methods if m in ev.MODEL_METHODS]
     n_model = sum(m in ev.MODEL_METHODS for m in hist_methods) + len(cold_methods)
     prog = Progress(ev.planned_frames(takes, lengths, a.limit, n_model), prefix="eval_report")
-    t0 = time.monotonic()
+    t0, load = time.monotonic(), os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"eval_report: {len(takes)} validation takes, lengths {lengths}; with history: {hist_methods}; "
           f"cold start: {cold_methods}", file=sys.stderr)
     results = {"history": ev.evaluate(takes, lengths, stats, models, True, hist_methods, a.limit, progress=prog)}
@@ -108,15 +109,36 @@ def run(a) -> tuple[dict, dict, str]:
     results["cold_start"] = cold
     prog.finish()
     a.img_dir.mkdir(parents=True, exist_ok=True)
-    caption = strip_figure(takes, models, a.img_dir / "eval_walk_strip.png")
+    caption = strip_figure(takes, models, a.img_dir / "eval_walk_strip.png") if draw_strip else ""
     info = {"model": ev.shown_path(models["main"].session.path),
             "model_name": models["main"].info.get("name"),
             "trained_max_gap_frames": models["main"].info.get("trained_max_gap_frames"),
             "model_no_phase": ev.shown_path(models["no_phase"].session.path) if models["no_phase"] else None,
             "norm_stats": ev.shown_path(a.norm_stats or ev.NORM_STATS_PATH), "limit": a.limit,
             "seconds": round(time.monotonic() - t0), "strip_caption": caption,
-            "machine": f"{os.cpu_count()} CPU cores, onnxruntime with {a.threads} threads"}
+            "machine": f"{os.cpu_count()} CPU cores, load average {load:.1f} at the start, "
+                       f"onnxruntime with {a.threads} threads"}
     return results, info, caption
+
+
+def add_to_saved(saved: dict, results: dict, info: dict) -> dict:
+    """Merge the methods of a later run into saved results (same model files, lengths and limit)."""
+    for key in ("model", "model_no_phase", "limit"):
+        if saved["info"].get(key) != info.get(key):
+            raise SystemExit(f"eval_report: --add-to-json: {key} differs from the saved run "
+                             f"({saved['info'].get(key)!r} vs {info.get(key)!r}); rerun everything instead")
+    for mode, res in results.items():
+        old = saved["results"][mode]
+        if set(old["lengths"]) != set(res["lengths"]):
+            raise SystemExit("eval_report: --add-to-json: other transition lengths than the saved run")
+        new = [m for m in res["methods"] if m not in ("interp", "bezier")]
+        for n, entry in res["lengths"].items():
+            old["lengths"][n].update({m: entry[m] for m in new if m in entry})
+        old["methods"] = old["methods"] + [m for m in new if m not in old["methods"]]
+    saved["info"].setdefault("added", []).append(
+        {"methods": {mode: r["methods"] for mode, r in results.items()}, "seconds": info["seconds"],
+         "machine": info["machine"]})
+    return saved
 
 
 def write_page(results: dict, info: dict, a) -> None:
@@ -149,6 +171,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--img-dir", type=Path, default=DOCS / "img")
     ap.add_argument("--json", type=Path, default=DOCS / "evaluation.json")
     ap.add_argument("--from-json", type=Path, help="skip the evaluation; rebuild the page from this file")
+    ap.add_argument("--add-to-json", action="store_true", help="run only --methods/--cold-methods and add "
+                    "them to the saved --json results (same models), e.g. --methods model_pure --cold-methods ''")
     return ap
 
 
@@ -160,9 +184,12 @@ def main(argv=None) -> int:
         print(f"eval_report: wrote {ev.shown_path(a.out)} from {ev.shown_path(a.from_json)}")
         return 0
     try:
-        results, info, _ = run(a)
+        results, info, _ = run(a, draw_strip=not a.add_to_json)
     except (data.DataError, FileNotFoundError, ValueError) as e:
         raise SystemExit(f"eval_report: {e}")
+    if a.add_to_json:
+        saved = add_to_saved(json.loads(a.json.read_text(encoding="utf-8")), results, info)
+        results, info = saved["results"], saved["info"]
     a.json.parent.mkdir(parents=True, exist_ok=True)
     a.json.write_text(json.dumps({"info": info, "results": results}, indent=1) + "\n", encoding="utf-8")
     write_page(results, info, a)

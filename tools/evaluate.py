@@ -147,10 +147,10 @@ def parse_lengths(text: str) -> list[int]:
     return lengths
 
 
-def parse_methods(text: str) -> list[str]:
+def parse_methods(text: str, allow_empty: bool = False) -> list[str]:
     chosen = [m.strip() for m in text.split(",") if m.strip()]
     unknown = sorted(set(chosen) - set(KNOWN_METHODS))
-    if unknown or not chosen:
+    if unknown or not (chosen or allow_empty):
         raise SystemExit(f"evaluate: unknown methods {unknown or text!r}; choose from {', '.join(KNOWN_METHODS)}")
     return chosen
 

@@ -150,6 +150,8 @@ def markdown(results: dict, images: dict[str, str], info: dict, summary: str) ->
         + (f"; no-phase ablation: `{info['model_no_phase']}`" if info.get("model_no_phase") else
            "; no-phase ablation: not evaluated (no model)") + ". "
         f"Evaluation time: {info.get('seconds', '?')} s ({info.get('machine', '')})."
+        + "".join(f" Added later: {', '.join(m for ms in add['methods'].values() for m in ms)} "
+                  f"({add['seconds']} s)." for add in info.get("added", []))
         + (f" **Quick look only: at most {info['limit']} windows per length.**" if info.get("limit") else ""),
         "",
         "## Summary",
@@ -168,6 +170,7 @@ def markdown(results: dict, images: dict[str, str], info: dict, summary: str) ->
         "```bash",
         "python tools/eval_report.py                       # this page: validation split, both modes",
         "python tools/evaluate.py --data DIR --json OUT.json [--cold-start] [--dump-bvh DIR]",
+        "python tools/evaluation/normalisation.py          # recompute the L2P statistics (training split)",
         "```",
         "",
         "- **Windows** (LaFAN1 rule, spec §10.1): for each transition length N a window of N + 20 frames "
