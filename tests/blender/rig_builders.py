@@ -62,11 +62,16 @@ RIGIFY_EXTRA = ("spine.002", "spine.005", "f_index.01.L", "thumb.01.R", "breast.
 """Unmapped bones of the Rigify meta-rig keyed inside the gap (extra spine/neck, fingers, breast, heel, pelvis)."""
 
 
-def new_armature(name, bones, rolls=None):
-    """bones: (name, parent, head, tail); bones whose head sits on their parent's tail are connected."""
+def new_armature(name, bones, rolls=None, location=(0, 0, 0), rotation_z=0.0, connect=True):
+    """bones: (name, parent, head, tail) in the object's space; rolls in radians.
+
+    connect: connect bones whose head sits on their parent's tail (a connected bone ignores location).
+    """
     arm = bpy.data.armatures.new(name)
     ob = bpy.data.objects.new(name, arm)
     bpy.context.scene.collection.objects.link(ob)
+    ob.location = location
+    ob.rotation_euler = (0.0, 0.0, rotation_z)
     bpy.context.view_layer.objects.active = ob
     bpy.ops.object.mode_set(mode="EDIT")
     for i, (n, p, h, t) in enumerate(bones):
@@ -76,7 +81,7 @@ def new_armature(name, bones, rolls=None):
             eb.roll = float(rolls[i])
         if p:
             eb.parent = arm.edit_bones[p]
-            eb.use_connect = (eb.head - eb.parent.tail).length < 1e-6
+            eb.use_connect = connect and (eb.head - eb.parent.tail).length < 1e-6
     bpy.ops.object.mode_set(mode="OBJECT")
     bpy.context.view_layer.update()
     return ob
@@ -209,3 +214,16 @@ def key_two_poses(ob, rig_map: dict, extra=(), moved_props=()) -> None:
                 pb.keyframe_insert("location", frame=frame, group=name)
             pb.keyframe_insert(_rotation_path(pb), frame=frame, group=name)
     scene.frame_set(KEY_A)
+
+
+def keyed_mixamo():
+    """A fresh file with the Mixamo-style rig keyed at KEY_A and KEY_B (extra bones and props too), keys selected."""
+    from tests.blender import addon_helpers as h
+    from phasebetween_addon import rig_io
+
+    bpy.ops.wm.read_homefile(use_empty=True)
+    ob = mixamo_rig()
+    key_two_poses(ob, rig_io.detect_rig_map(ob).bones, MIXAMO_EXTRA, MIXAMO_MOVED_PROPS)
+    h.select_keys(ob, (KEY_A, KEY_B))
+    bpy.context.view_layer.objects.active = ob
+    return ob

@@ -60,14 +60,7 @@ def joint_item(obj, joint):
 
 @pytest.fixture()
 def mixamo(addon):
-    bpy.ops.wm.read_homefile(use_empty=True)
-    ob = rb.mixamo_rig()
-    from phasebetween_addon import rig_io
-
-    rb.key_two_poses(ob, rig_io.detect_rig_map(ob).bones, rb.MIXAMO_EXTRA, rb.MIXAMO_MOVED_PROPS)
-    h.select_keys(ob, (rb.KEY_A, rb.KEY_B))
-    bpy.context.view_layer.objects.active = ob
-    return ob
+    return rb.keyed_mixamo()
 
 
 def test_rig_map_properties(addon):

@@ -15,6 +15,7 @@ bpy = pytest.importorskip("bpy")
 from mathutils import Vector  # noqa: E402  (only exists with bpy)
 
 from phasebetween_addon import rig_io  # noqa: E402
+from tests.blender.rig_builders import new_armature  # noqa: E402
 
 FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "walk.bvh"
 FRAMES = range(0, 120, 7)
@@ -36,31 +37,6 @@ def world_heads(ob) -> np.ndarray:
     ob.pose.bones.foreach_get("head", buf)
     M = np.array(ob.matrix_world)
     return buf.reshape(-1, 3).astype(np.float64) @ M[:3, :3].T + M[:3, 3]
-
-
-def new_armature(name, bones, rolls=None, location=(0, 0, 0), rotation_z=0.0, connect=True):
-    """bones: (name, parent, head, tail) in the object's space; rolls in radians.
-
-    connect: connect bones whose head sits on the parent's tail (a connected bone ignores location).
-    """
-    arm = bpy.data.armatures.new(name)
-    ob = bpy.data.objects.new(name, arm)
-    bpy.context.scene.collection.objects.link(ob)
-    ob.location = location
-    ob.rotation_euler = (0.0, 0.0, rotation_z)
-    bpy.context.view_layer.objects.active = ob
-    bpy.ops.object.mode_set(mode="EDIT")
-    for i, (n, p, h, t) in enumerate(bones):
-        eb = arm.edit_bones.new(n)
-        eb.head, eb.tail = Vector(h), Vector(t)
-        if rolls is not None:
-            eb.roll = float(rolls[i])
-        if p:
-            eb.parent = arm.edit_bones[p]
-            eb.use_connect = connect and (eb.head - eb.parent.tail).length < 1e-6
-    bpy.ops.object.mode_set(mode="OBJECT")
-    bpy.context.view_layer.update()
-    return ob
 
 
 def drive(ob, rt, local_rot, hips_pos):
