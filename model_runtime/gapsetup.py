@@ -2,8 +2,11 @@
 
 Cold start (no history): the past is the held start pose: past roots = the start root
 held still, zero velocities, past contacts from the start pose (height rule with zero
-speed), phases zero. With history, the past comes from the real motion before the key.
-The future trajectory starts as the straight line to the target root over the gap.
+speed), phases zero. With history, the past trajectory and contacts come from the real
+motion before the key. The phase buffer always starts at zero (the runtime has no phase
+encoder; the model is trained for that, see training/samples.py) and fills with the
+network's predictions (rollout.py). The future trajectory starts as the straight line to
+the target root over the gap.
 """
 from __future__ import annotations
 

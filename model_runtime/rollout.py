@@ -10,8 +10,9 @@ encode, run, shift the past contacts/phases, lambda, decode + blend root, future
 pose (ego / goal in world space), contacts, phases, buffer interpolation. The pose is made
 self-consistent: joint rotations are the blended predicted ones (look rotations of the
 blended forward/up axes), the Hips position is the blended prediction smoothed with
-lerp(prev + v/30, p, 0.5), and every other joint position follows by FK with the skeleton's
-offsets; this FK-consistent state (with the blended predicted velocities) is fed back.
+lerp(prev + v/30, p, w) (w = FillOptions.position_smoothing: 0.25, the reference 0.5), and
+every other joint position follows by FK with the skeleton's offsets; this FK-consistent
+state (with the blended predicted velocities) is fed back.
 """
 from __future__ import annotations
 

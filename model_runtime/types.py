@@ -34,11 +34,13 @@ class GapResult:
 
 @dataclasses.dataclass(frozen=True)
 class FillOptions:
-    """Knobs of the runtime loop (spec §5-6); the defaults are the reference behaviour."""
+    """Knobs of the runtime loop (spec §5-6). The defaults are the reference behaviour except the Hips smoothing
+    weight: the Hips lean more on their integrated velocity (0.25 instead of 0.5), which keeps standing motion
+    as steady as the real one and lowers L2P and foot skate on the validation split (docs/evaluation.md)."""
 
     bidirectional: bool = True          # False: lambda = 0 everywhere (the no-bidirectional ablation)
     lambda_schedule: str = "quadratic"  # "quadratic" (x^2, the reference code) or "smoothstep" (2x^2 / 1-2(1-x)^2)
-    position_smoothing: float = 0.5     # hips = lerp(prev + v/30, predicted, this); 1 = no smoothing
+    position_smoothing: float = 0.25    # hips = lerp(prev + v/30, predicted, this); 1 = no smoothing (reference 0.5)
     contact_power: float = 3.0          # skewed smooth-step power of the predicted contacts
     phase_stability: float = 0.5        # phase update: slerp weight toward the predicted phase
     trajectory_correction: float = 1.0  # how much of the predicted future trajectory replaces the buffer

@@ -13,8 +13,9 @@ from their excerpts in ``tests/fixtures``.  The PAE weights default to the
 committed ``training/assets/pae.npz``.
 
 ``docs/img/moe_loss.png``: per-epoch training and validation loss (normalised
-MSE; validation with history and cold starts) of ``runs/moe`` and the no-phase
-ablation ``runs/moe_nophase`` from their ``history.json``, and the PAE's
+MSE; validation with history and cold starts) of ``runs/moe``, the fine-tuning
+run ``runs/moe_ft`` (drawn after it) and the no-phase ablation
+``runs/moe_nophase`` from their ``history.json``, and the PAE's
 reconstruction loss from ``runs/pae/final.json``.  Runs still in progress are
 plotted as far as they got (labelled "k/N epochs" from their logs).
 """
@@ -122,18 +123,24 @@ def plot_loss(out: pathlib.Path) -> pathlib.Path:
     styles = {"train": ("-", "training (dropout on)"), "val": ("--", "validation"),
               "val_cold": (":", "validation, cold start")}
     progress, last = [], 1
-    for run, colour, label in (("moe", "tab:blue", "phase MoE"), ("moe_nophase", "tab:orange", "no-phase ablation")):
+    base = RUNS / "moe" / "history.json"
+    base_epochs = len(json.loads(base.read_text())["train"]) if base.exists() else 0
+    for run, colour, label, offset in (("moe", "tab:blue", "phase MoE", 0),
+                                       ("moe_ft", "tab:purple", "fine-tuned from it (runtime phases)", base_epochs),
+                                       ("moe_nophase", "tab:orange", "no-phase ablation", 0)):
         path = RUNS / run / "history.json"
         planned = planned_epochs(run)
         hist = json.loads(path.read_text()) if path.exists() else {"train": []}
         done = len(hist["train"])
-        last = max(last, done, planned or 0)
+        if not (done or planned):
+            continue                      # no such run here (never started, or its files not kept)
+        last = max(last, offset + done, offset + (planned or 0))
         if planned and done < planned:
             progress.append(f"{label}: {done}/{planned} epochs")
         if not done:
             ax.plot([], [], color=colour, label=f"{label}: no epoch finished yet")
             continue
-        ep = np.arange(1, done + 1)
+        ep = offset + np.arange(1, done + 1)
         for key, (ls, what) in styles.items():
             if hist.get(key):
                 ax.plot(ep, hist[key], ls, color=colour, marker="o", ms=3, label=f"{label}: {what}")

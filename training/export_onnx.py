@@ -64,6 +64,7 @@ def info_dict(st: dict, model: MoE, metrics: dict | None, run: str) -> dict:
         "epochs": st["epoch"],
         "training_config": {"moe": st["moe_config"], "samples": st["sample_config"], "args": st["args"]},
         "history": st["history"],
+        "base_model": st.get("base_info"),    # a fine-tuning run: the run it started from (else None)
         "validation_metrics": metrics or {},
     }
 

@@ -71,9 +71,23 @@ def write_card(model: pathlib.Path) -> pathlib.Path:
         f"- Epochs {info['epochs']} x {cfg['args']['samples']} samples, batch {cfg['args']['batch']}, "
         f"AdamW lr {cfg['args']['lr']} (cosine), seed {cfg['args']['seed']}.",
     ]
+    base = info.get("base_model")
+    if base:
+        bargs = ((base.get("training_config") or {}).get("args") or {})
+        scfg = cfg.get("samples", {})
+        lines.append(f"- Fine-tuned from a base run of {base.get('epochs')} epochs x {bargs.get('samples')} samples "
+                     f"(lr {bargs.get('lr')}, cosine), {base.get('epochs', 0) + info['epochs']} epochs in all. The "
+                     "fine-tuning draws the phases as the runtime has them: every phase key zero at a gap's first "
+                     f"step ({100 * scfg.get('fresh_share', 0):.0f} % of cold starts), and "
+                     f"{100 * scfg.get('phaseless_history', 0):.0f} % of the samples with history without phases "
+                     "before the key.")
     if hist.get("val"):
         lines.append(f"- Final normalised MSE: train {hist['train'][-1]:.4f} (with dropout), validation "
                      f"{hist['val'][-1]:.4f}, validation cold start {hist['val_cold'][-1]:.4f}.")
+        bh = (base or {}).get("history") or {}
+        if bh.get("val"):
+            lines.append(f"  (Its validation samples zero the phases as the runtime does, so these are not comparable "
+                         f"with the base run's {bh['val'][-1]:.4f} and {bh['val_cold'][-1]:.4f}.)")
     lines += ["", "## Validation metrics", ""]
     vm = info.get("validation_metrics") or {}
     lines += _table(vm) if vm else ["Not recorded in this file; see docs/evaluation.md."]

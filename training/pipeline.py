@@ -1,6 +1,6 @@
 """Run the whole training pipeline in order; every step resumes where it stopped.
 
-    python -m training.pipeline                  # prepare -> PAE + phases -> MoE -> ONNX (the shipped recipe)
+    python -m training.pipeline                  # prepare -> PAE + phases -> MoE -> fine-tune -> ONNX (shipped)
     python -m training.pipeline --ablation       # also the no-phase ablation (runs/moe_nophase)
     python -m training.pipeline --dry-run        # print the commands only
 
@@ -11,7 +11,12 @@ Steps (each its own process, so memory is returned between them):
                                                   -> ``runs/pae/`` + ``.cache/phases/<run-id>/`` (resumes; skipped
                                                   when ``runs/pae/final.json`` holds a finished run of these settings)
 3. ``python -m training.train_moe --epochs 14 --samples 500000 --threads 2``   -> ``runs/moe/`` (resumes)
-4. ``python -m training.export_onnx``             -> ``phasebetween_addon/models/phasebetween.onnx``
+4. ``python -m training.train_moe --run moe_ft --init-from runs/moe/checkpoint.pt --epochs 10 --samples 500000
+   --lr 2.5e-4 --seed 34567 --fresh-share 0.25 --phaseless-history 0.2 --threads 2``
+                                                  -> ``runs/moe_ft/`` (resumes): fine-tuning with the phases as
+                                                  the runtime has them (zero at a gap's start; see
+                                                  ``training/samples.py``)
+5. ``python -m training.export_onnx --run moe_ft`` -> ``phasebetween_addon/models/phasebetween.onnx``
 
 Interrupt it at any time and run the same command again.
 """
@@ -24,6 +29,8 @@ import sys
 import time
 
 from training.common import REPO, RUNS
+
+FINE_TUNE_RUN = "moe_ft"
 
 
 def pae_finished(epochs: int, samples: int) -> bool:
@@ -43,11 +50,14 @@ def commands(a) -> list[list[str]]:
     if pae_finished(a.pae_epochs, a.pae_samples):
         pae.append("--extract-only")
     moe = ["--epochs", str(a.epochs), "--samples", str(a.samples), "--threads", str(a.threads)]
-    steps = [prep, pae, py + ["training.train_moe"] + moe]
+    fine_tune = ["--run", FINE_TUNE_RUN, "--init-from", "runs/moe/checkpoint.pt", "--epochs", str(a.ft_epochs),
+                 "--samples", str(a.samples), "--lr", "2.5e-4", "--seed", "34567", "--fresh-share", "0.25",
+                 "--phaseless-history", "0.2", "--threads", str(a.threads)]
+    steps = [prep, pae, py + ["training.train_moe"] + moe, py + ["training.train_moe"] + fine_tune]
     if a.ablation:
         steps.append(py + ["training.train_moe", "--zero-phase"] + moe)
     if not a.skip_export:
-        steps.append(py + ["training.export_onnx"])
+        steps.append(py + ["training.export_onnx", "--run", FINE_TUNE_RUN])
     return steps
 
 
@@ -58,6 +68,7 @@ def main(argv=None) -> int:
     ap.add_argument("--pae-samples", type=int, default=50_000)
     ap.add_argument("--epochs", type=int, default=14)
     ap.add_argument("--samples", type=int, default=500_000)
+    ap.add_argument("--ft-epochs", type=int, default=10, help="epochs of the fine-tuning run")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--ablation", action="store_true", help="also train the no-phase ablation")
     ap.add_argument("--skip-export", action="store_true")

@@ -6,6 +6,14 @@ and draws random samples: a frame i, an integer target offset k in 1..60
 (history before a frame s <= i frozen: root held still, zero velocities,
 contacts from the pose at s, phases zero).  Features are packed with
 ``model_runtime.features`` so training and runtime share one definition.
+
+Phases as the runtime has them: the runtime has no phase encoder, so a gap's
+phase buffer starts at zero and fills with the network's own predictions.  At
+a gap's first step (age 0) every phase key is zero; ``age`` steps later the
+keys before the gap's start are still zero.  Cold samples are drawn that way
+(with a share ``fresh_share`` at age 0), and so is a share
+``phaseless_history`` of samples with history (real motion before the key,
+phases only from the key on).
 """
 from __future__ import annotations
 
@@ -26,6 +34,8 @@ class SampleConfig:
     cold_share: float = 0.25
     cold_max_age: int = 30       # frames since the frozen start, for cold samples
     style_dropout: float = 0.3   # share of samples with style "Auto" (zeros)
+    fresh_share: float = 0.0     # share of cold / phaseless samples at age 0 (all phase keys zero)
+    phaseless_history: float = 0.0   # share of samples with history whose phases start at the key
     zero_phase: bool = False     # ablation: gating input zeroed
 
 
@@ -85,7 +95,7 @@ class SampleBank:
 
     # ------------------------------------------------------------ sampling
     def draw(self, rng: np.random.Generator, n: int, cfg: SampleConfig = SampleConfig()):
-        """Random (seq, i, k, cold_age) with i+1 and i+k inside the take."""
+        """Random (seq, i, k, age, drop_style, phase_age) with i+1 and i+k inside the take (see :meth:`build`)."""
         ok = self.lens >= 3
         w = np.where(ok, self.lens - 2, 0).astype(np.float64)
         seq = rng.choice(len(self.lens), size=n, p=w / w.sum())
@@ -93,14 +103,30 @@ class SampleBank:
         kmax = np.minimum(cfg.max_target, self.lens[seq] - 1 - i)
         k = 1 + (rng.random(n) * kmax).astype(np.int64)
         cold = rng.random(n) < cfg.cold_share
-        age = np.where(cold, (rng.random(n) * (cfg.cold_max_age + 1)).astype(np.int64), -1)
+        age = np.where(cold, self._ages(rng, n, cfg), -1)
         age = np.minimum(age, i)   # history cannot start before the take
         age = np.where(cold, age, -1)
         drop = rng.random(n) < cfg.style_dropout
-        return seq, i, k, age, drop
+        phase_age = age
+        if cfg.phaseless_history > 0.0:      # (drawn only then: the default keeps its random stream)
+            phaseless = ~cold & (rng.random(n) < cfg.phaseless_history)
+            phase_age = np.where(phaseless, np.minimum(self._ages(rng, n, cfg), i), age)
+        return seq, i, k, age, drop, phase_age
 
-    def build(self, seq, i, k, age, drop_style, cfg: SampleConfig = SampleConfig()):
-        """Samples -> X (B, INPUT.size), Y (B, OUTPUT.size) float32."""
+    @staticmethod
+    def _ages(rng, n, cfg: SampleConfig):
+        """Steps since a gap's start (n,): 0 with probability fresh_share, else uniform in 0..cold_max_age."""
+        age = (rng.random(n) * (cfg.cold_max_age + 1)).astype(np.int64)
+        if cfg.fresh_share > 0.0:
+            age = np.where(rng.random(n) < cfg.fresh_share, 0, age)
+        return age
+
+    def build(self, seq, i, k, age, drop_style, phase_age=None, cfg: SampleConfig = SampleConfig()):
+        """Samples -> X (B, INPUT.size), Y (B, OUTPUT.size) float32.
+
+        age (B,): frames since a cold start's frozen frame, -1 = real history. phase_age (B,): frames since the
+        phases start (keys before are zero; 0 = every key zero), -1 = real phases; default: as ``age``.
+        """
         A = self.a
         B = len(seq)
         base = self.starts[seq]
@@ -132,7 +158,10 @@ class SampleBank:
         # phases of the keys of frame i (gating input)
         pk = i[:, None] + FT.KEY_STEP * (np.arange(FT.TRAJ_KEYS) - FT.TRAJ_KEYS // 2)[None]
         ph = self._phase(seq, pk)
-        amp = np.where((pk < s)[..., None], 0.0, ph[..., 2])
+        pa = age if phase_age is None else phase_age
+        ps = np.where(pa >= 0, i - np.maximum(pa, 0), -10**9)[:, None]
+        fresh = (pa == 0)[:, None] if cfg.fresh_share > 0.0 else False    # the gap's first step: all keys zero
+        amp = np.where(((pk < ps) | fresh)[..., None], 0.0, ph[..., 2])
         gate = amp[..., None] * np.stack([np.sin(2 * np.pi * ph[..., 0]), np.cos(2 * np.pi * ph[..., 0])], -1)
         if cfg.zero_phase:
             gate = np.zeros_like(gate)

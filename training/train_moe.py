@@ -4,6 +4,11 @@
     python -m training.train_moe --epochs 14 --samples 500000 --threads 1 --zero-phase  # no-phase ablation (runs/moe_nophase)
     python -m training.train_moe [--epochs 16] [--samples 600000] [--batch 512] [--lr 5e-4] [--seed 23456]
                                  [--experts 8] [--hidden 512] [--run NAME] [--stop-after N]
+                                 [--fresh-share F] [--phaseless-history F] [--init-from MODEL]
+
+``--init-from`` starts from the weights (and z-score statistics) of an exported
+``.onnx`` model or a ``runs/<run>/checkpoint.pt`` instead of random ones: a
+fine-tuning run with its own cosine schedule.
 
 Needs ``python -m training.prepare`` and ``python -m training.train_pae``.
 Draws fresh random samples every epoch (training split, standard + mirrored,
@@ -23,6 +28,7 @@ import argparse
 import dataclasses
 import json
 import math
+import pathlib
 import time
 
 import numpy as np
@@ -94,6 +100,32 @@ def evaluate(model, Xv, Yv):
     return tot / len(Xv)
 
 
+def initial_weights(path: pathlib.Path) -> dict:
+    """MoE state dict (weights and z-score buffers) of an exported ``.onnx`` model or a ``checkpoint.pt``."""
+    if path.suffix == ".onnx":
+        import onnx
+        from onnx import numpy_helper
+        inits = onnx.load(str(path)).graph.initializer
+        return {i.name.removeprefix("model."): torch.from_numpy(numpy_helper.to_array(i).copy()) for i in inits}
+    st = torch.load(path, weights_only=False)
+    return st["model"] if "model" in st else st
+
+
+def base_run_info(path: pathlib.Path) -> dict:
+    """Provenance of the run a fine-tuning starts from: {epochs, history, training_config} (what is known)."""
+    if path.suffix == ".onnx":
+        import onnx
+        props = {p.key: p.value for p in onnx.load(str(path), load_external_data=False).metadata_props}
+        info = json.loads(props.get("phasebetween.info", "{}"))
+        return {k: info.get(k) for k in ("epochs", "history", "training_config")}
+    st = torch.load(path, weights_only=False)
+    if "model" not in st:
+        return {"epochs": None, "history": None, "training_config": None}
+    return {"epochs": st.get("epoch"), "history": st.get("history"),
+            "training_config": {"moe": st.get("moe_config"), "samples": st.get("sample_config"),
+                                "args": st.get("args")}}
+
+
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--epochs", type=int, default=16)
@@ -106,6 +138,12 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--seed", type=int, default=23456)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--zero-phase", action="store_true", help="no-phase ablation: gating input zeroed")
+    ap.add_argument("--fresh-share", type=float, default=0.0,
+                    help="share of cold / phaseless samples at a gap's first step (every phase key zero)")
+    ap.add_argument("--phaseless-history", type=float, default=0.0,
+                    help="share of samples with history whose phases start at the key, as at runtime")
+    ap.add_argument("--init-from", type=pathlib.Path, default=None, metavar="MODEL",
+                    help="start from an exported .onnx model or a checkpoint.pt (fine-tuning)")
     ap.add_argument("--run", default=None, help="run name (default moe or moe_nophase)")
     ap.add_argument("--stop-after", type=int, default=None, metavar="N",
                     help="end this invocation once N epochs are done (rerun to resume)")
@@ -121,18 +159,25 @@ def train(a, bank: SampleBank, vbank: SampleBank, rdir) -> dict:
     ckpt = rdir / "checkpoint.pt"
     torch.manual_seed(a.seed)
     torch.set_num_threads(a.threads)
-    scfg = SampleConfig(zero_phase=a.zero_phase)
+    scfg = SampleConfig(zero_phase=a.zero_phase, fresh_share=getattr(a, "fresh_share", 0.0),
+                        phaseless_history=getattr(a, "phaseless_history", 0.0))
     mcfg = MoEConfig(experts=a.experts, hidden=a.hidden, zero_gating=a.zero_phase)
     model = MoE(mcfg)
     opt = torch.optim.AdamW(model.parameters(), lr=a.lr, weight_decay=0.0)
     epoch, history = 0, {"train": [], "val": [], "val_cold": [], "epoch_s": []}
+    base_info = None
     if ckpt.exists():
         st = torch.load(ckpt, weights_only=False)
         model.load_state_dict(st["model"]); opt.load_state_dict(st["opt"])
         epoch, history = st["epoch"], st["history"]
+        base_info = st.get("base_info")
         if "torch_rng" in st:      # older checkpoints lack it: the run then continues with a fresh stream
             torch.set_rng_state(st["torch_rng"])
         print(f"{run}: resumed at epoch {epoch}", flush=True)
+    elif getattr(a, "init_from", None):
+        model.load_state_dict(initial_weights(a.init_from))
+        base_info = base_run_info(a.init_from)
+        print(f"{run}: starting from the weights of {a.init_from.name}", flush=True)
     else:
         model.set_normalisation(*norm_stats(bank, scfg, a.norm_samples))
     print(f"{run}: {n_parameters(model)} parameters, {a.epochs} epochs x {a.samples} samples", flush=True)
@@ -171,8 +216,9 @@ def train(a, bank: SampleBank, vbank: SampleBank, rdir) -> dict:
         history["epoch_s"].append(time.time() - te)
         save_checkpoint(ckpt, {"model": model.state_dict(), "opt": opt.state_dict(), "epoch": epoch,
                                "history": history, "moe_config": dataclasses.asdict(mcfg),
-                               "sample_config": dataclasses.asdict(scfg), "args": vars(a),
-                               "torch_rng": torch.get_rng_state()})
+                               "sample_config": dataclasses.asdict(scfg),
+                               "args": {k: str(v) if isinstance(v, pathlib.Path) else v for k, v in vars(a).items()},
+                               "torch_rng": torch.get_rng_state(), "base_info": base_info})
         torch.save(model.state_dict(), rdir / f"epoch{epoch:03d}.pt")   # for equal-budget ablation comparisons
         write_json(rdir / "history.json", history)
         print(f"{run}: epoch {epoch}/{a.epochs} train {history['train'][-1]:.4f} val {history['val'][-1]:.4f} "

@@ -3,7 +3,7 @@
     python -m training.train_pae --epochs 8 --samples 50000     # the shipped run (857 s on 2 CPU cores)
     python -m training.train_pae [--epochs 12] [--samples 60000] [--batch 256] [--lr 1e-3] [--seed 23456]
                                  [--threads 2] [--stop-after N]
-    python -m training.train_pae --extract-only
+    python -m training.train_pae --extract-only      # phases from runs/pae, or else the committed weights
     python -m training.train_pae --save-weights training/assets/pae.npz
 
 Trains on the training split (standard + mirrored takes), checkpoints every
@@ -13,7 +13,9 @@ writes ``runs/pae/final.json`` (run id, loss history) and
 ``.cache/phases/<run-id>/<take>.npz`` with ``std_phase``/``mir_phase`` arrays
 (F, C, 3) = (phi in cycles, f in Hz, A) for every take, validation included
 (takes already extracted are skipped).  ``--save-weights`` writes the trained
-weights as a small ``.npz`` (see :func:`training.pae.save_weights`).
+weights as a small ``.npz`` (see :func:`training.pae.save_weights`); without a
+``runs/pae`` run, ``--extract-only`` uses the committed ``training/assets/pae.npz``
+(the shipped PAE), so the MoE can be retrained without retraining the PAE.
 Deterministic for a fixed seed and thread count; a resumed run equals an
 uninterrupted one.
 """
@@ -31,21 +33,30 @@ import numpy as np
 import torch
 
 from training.common import REPO, RUNS, Progress, prepared_dir, save_checkpoint, split_takes, write_json
-from training.pae import PAE, PAEConfig, root_space_velocities, save_weights, windows
+from training.pae import PAE, PAEConfig, load_weights, root_space_velocities, save_weights, windows
 from training.prepare import load_prepared
 
 RUN_DIR = RUNS / "pae"
 CKPT = RUN_DIR / "checkpoint.pt"
+SHIPPED_WEIGHTS = REPO / "training" / "assets" / "pae.npz"
 
 
 def curves_of(take: dict, prefix: str, cfg: PAEConfig) -> np.ndarray:
     return root_space_velocities(take[prefix + "world_pos"], take[prefix + "root_pos"], take[prefix + "root_rot"], cfg)
 
 
+def _run_id(run_dir: pathlib.Path) -> str:
+    """Run id of the run's final checkpoint or, for the default run when it was never trained here, of the
+    committed weights."""
+    final = run_dir / "final.json"
+    if not final.exists() and run_dir == RUN_DIR and SHIPPED_WEIGHTS.exists():
+        return load_weights(SHIPPED_WEIGHTS)[1]["run_id"]
+    return json.loads(final.read_text())["run_id"]
+
+
 def phases_dir(run_dir: pathlib.Path = RUN_DIR) -> pathlib.Path:
-    """Where the extracted phases of the run's final PAE checkpoint live."""
-    meta = json.loads((run_dir / "final.json").read_text())
-    return REPO / ".cache" / "phases" / meta["run_id"]
+    """Where the extracted phases of the run's final PAE checkpoint (or of the committed weights) live."""
+    return REPO / ".cache" / "phases" / _run_id(run_dir)
 
 
 def train(args, run_dir: pathlib.Path = RUN_DIR, prepared: pathlib.Path | None = None) -> bool:
@@ -109,10 +120,16 @@ def extract(args, run_dir: pathlib.Path = RUN_DIR, prepared: pathlib.Path | None
     """Per-frame (phi, f, A) of every prepared take with the run's checkpoint -> ``out_dir`` (default phases_dir)."""
     cfg = PAEConfig()
     torch.set_num_threads(args.threads)
-    st = torch.load(run_dir / "checkpoint.pt", weights_only=False)
-    model = PAE(cfg)
-    model.load_state_dict(st["model"])
-    model.eval()
+    if (run_dir / "checkpoint.pt").exists():
+        st = torch.load(run_dir / "checkpoint.pt", weights_only=False)
+        model = PAE(cfg)
+        model.load_state_dict(st["model"])
+        model.eval()
+    elif run_dir == RUN_DIR and SHIPPED_WEIGHTS.exists():
+        print(f"pae extract: no run in {run_dir.name}/, using the committed weights", flush=True)
+        model, _ = load_weights(SHIPPED_WEIGHTS)
+    else:
+        raise SystemExit(f"pae extract: no checkpoint in {run_dir}; train the PAE first")
     prepared = prepared or prepared_dir()
     out_dir = out_dir or phases_dir(run_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

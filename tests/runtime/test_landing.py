@@ -98,35 +98,38 @@ def _key_gaps(model, varied_takes, walk_takes, key_request):
 
 
 @pytest.mark.needs_model
-@pytest.mark.xfail(strict=True, reason="known limitation of the shipped model (measured: 46 of 82 key steps above "
-                   "their gap's p90 vs 21 for the real motion): on a cold start the first frame leaves the start key "
-                   "by ~5 deg/joint (real ~2 deg) and walks arrive 20-50 cm short before the landing correction, so "
-                   "the last steps are long; needs more training")
 def test_no_pop_at_either_key_on_validation_takes(model, varied_takes, walk_takes, key_request):
     """The steps start key -> first frame and last frame -> target key are typical of the generated motion: over
     the validation gaps, the share of key steps above the 90th percentile of their gap's own per-frame changes
     (mean joint rotation, Hips distance) is at most 10 points above the real motion's share on the same gaps.
-    And the joint rotations are not wild (which would make any step look typical): their mean per-frame change
-    is at most twice the real motion's between the same keys. (The Hips' steadiness has its own test below.)"""
-    above, real_above, wild, n = [], 0, [], 0
+    (That the motion itself is not wild, which would make any step look typical, is the next test; the Hips'
+    steadiness is the one after.)"""
+    above, real_above, n = [], 0, 0
     for name, (ang, dist), (g_ang, g_dist) in _key_gaps(model, varied_takes, walk_takes, key_request):
         n += 2
         real_above += sum(_atypical_key_steps(g_ang, g_dist))
-        if ang.mean() > 2 * g_ang.mean():
-            wild.append(f"{name}: mean step {np.degrees(ang.mean()):.2f} deg, real {np.degrees(g_ang.mean()):.2f} deg")
         for which, bad in zip(("start", "target"), _atypical_key_steps(ang, dist)):
             if bad:
                 i = 0 if which == "start" else -1
                 above.append(f"{name} at the {which} key: {np.degrees(ang[i]):.2f} deg {100 * dist[i]:.1f} cm")
-    assert not wild, "\n".join(wild)
     assert len(above) / n <= real_above / n + 0.1, (f"{len(above)} of {n} key steps above p90 (real motion: "
                                                       f"{real_above}):\n" + "\n".join(above))
 
 
 @pytest.mark.needs_model
-@pytest.mark.xfail(strict=True, reason="known limitation of the shipped model: on standing gestures (waves) the "
-                   "bi-directional goal-space blend makes the Hips wander ~0.6 cm/frame where the real motion moves "
-                   "~0.2 cm/frame (without the blend: 0.16 cm/frame); needs more training or a steadier goal head")
+@pytest.mark.xfail(strict=True, reason="known limitation of the shipped model, 1 of the 41 gaps: on "
+                   "dataset-2_raise-up-both-hands_active_005 frames 10+15 (arms decelerating into a hold) the "
+                   "model, starting cold, carries the arm raise ~35 deg past the target and back (mean step "
+                   "1.78 deg, real 0.53 deg)")
+def test_joint_motion_is_not_wild_on_validation_takes(model, varied_takes, walk_takes, key_request):
+    """The joint rotations' mean per-frame change is at most twice the real motion's between the same keys."""
+    wild = [f"{name}: mean step {np.degrees(ang.mean()):.2f} deg, real {np.degrees(g_ang.mean()):.2f} deg"
+            for name, (ang, _), (g_ang, _) in _key_gaps(model, varied_takes, walk_takes, key_request)
+            if ang.mean() > 2 * g_ang.mean()]
+    assert not wild, "\n".join(wild)
+
+
+@pytest.mark.needs_model
 def test_hips_are_as_steady_as_the_real_motion_on_validation_takes(model, varied_takes, walk_takes, key_request):
     """The Hips' mean per-frame change is at most twice the real motion's between the same keys (+1 mm)."""
     wild = [f"{name}: Hips mean step {100 * dist.mean():.2f} cm, real {100 * g_dist.mean():.2f} cm"

@@ -54,8 +54,8 @@ def drawn(bank):
     """512 samples (half of them cold starts) and their (X, Y)."""
     rng = np.random.default_rng(5)
     cfg = SampleConfig(cold_share=0.5)
-    seq, i, k, age, drop = bank.draw(rng, 512, cfg)
-    X, Y = bank.build(seq, i, k, age, drop, cfg)
+    seq, i, k, age, drop, _ = bank.draw(rng, 512, cfg)
+    X, Y = bank.build(seq, i, k, age, drop, cfg=cfg)
     return (seq, i, k, age, drop), X, Y
 
 
@@ -218,3 +218,39 @@ def test_a_mirrored_sample_is_the_sample_with_left_and_right_swapped(bank, drawn
     np.testing.assert_array_equal(m["contacts"], s["contacts"][..., cm])
     np.testing.assert_array_equal(m["traj.time"], s["traj.time"])
     assert np.abs(s["state.pos"][:, mirror] * S - s["state.pos"]).max() > 0.05   # the swap is not a no-op
+
+
+def _phase_key_amplitudes(X):
+    """|A u| of the 13 phase keys of every sample (B, keys, channels), keys oldest first."""
+    ph = FT.INPUT.unpack(X)["phase"]
+    return np.linalg.norm(ph.reshape(len(X), FT.TRAJ_KEYS, FT.PHASE_CHANNELS, 2), axis=-1)
+
+
+def test_phases_are_zero_where_the_runtime_has_none(bank):
+    """As at runtime: at a gap's first step every phase key is zero; `age` steps later exactly the keys before
+    the gap's start are; samples with history may also start their phases at the key ('phaseless history')."""
+    cfg = SampleConfig(cold_share=0.5, fresh_share=0.4, phaseless_history=0.5, cold_max_age=30)
+    seq, i, k, age, drop, phase_age = bank.draw(np.random.default_rng(11), 4000, cfg)
+    amp = _phase_key_amplitudes(bank.build(seq, i, k, age, drop, phase_age, cfg=cfg)[0])
+    key_frames = i[:, None] + FT.KEY_STEP * (np.arange(FT.TRAJ_KEYS) - FT.TRAJ_KEYS // 2)[None]
+    cold, warm_phaseless = age >= 0, (age < 0) & (phase_age >= 0)
+    assert np.array_equal(phase_age[cold], age[cold])
+    for group in (cold, warm_phaseless):
+        fresh = group & (phase_age == 0)
+        assert 0.3 < fresh.sum() / group.sum() < 0.6
+        assert np.all(amp[fresh] == 0.0)
+        later = group & (phase_age > 0)
+        before = key_frames[later] < (i - phase_age)[later, None]
+        assert np.all(amp[later][before] == 0.0) and np.all(amp[later][~before] > 0.5)
+    real = (age < 0) & (phase_age < 0)
+    assert 0.2 < real.mean() < 0.3 and np.all(amp[real] > 0.5)
+
+
+def test_default_samples_zero_only_the_phases_before_a_cold_start(bank):
+    cfg = SampleConfig(cold_share=0.5)
+    seq, i, k, age, drop, phase_age = bank.draw(np.random.default_rng(12), 2000, cfg)
+    assert np.array_equal(phase_age, age)
+    amp = _phase_key_amplitudes(bank.build(seq, i, k, age, drop, phase_age, cfg=cfg)[0])
+    key_frames = i[:, None] + FT.KEY_STEP * (np.arange(FT.TRAJ_KEYS) - FT.TRAJ_KEYS // 2)[None]
+    start = np.where(age >= 0, i - age, -10**9)
+    assert np.array_equal(np.all(amp == 0.0, axis=-1), key_frames < start[:, None])

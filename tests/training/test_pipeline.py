@@ -265,3 +265,39 @@ def test_runtime_session_accepts_the_export(exported, banks):
     X = banks[1].sample(np.random.default_rng(4), 8)[0]
     y, g = s.run_with_gating(X)
     assert y.shape == (8, FT.OUTPUT.size) and np.isfinite(y).all()
+
+
+def test_a_fine_tuning_run_starts_from_the_exported_weights(exported, banks, work, moe_run):
+    """--init-from reads an exported model back exactly (weights and z-scores) and trains on from it, here with
+    the runtime-like phase sampling."""
+    ref_st = torch.load(moe_run / "checkpoint.pt", weights_only=False)
+    ref, ref_hist = ref_st["model"], ref_st["history"]
+    assert_same_state(train_moe.initial_weights(exported), ref)
+    assert_same_state(train_moe.initial_weights(moe_run / "checkpoint.pt"), ref)
+    run = work / "moe_ft"
+    h = moe_train(banks, run, "--init-from", str(exported), "--epochs", "1", "--lr", "1e-4",
+                  "--fresh-share", "0.3", "--phaseless-history", "0.2")
+    scratch = moe_train(banks, work / "moe_ft_scratch", "--epochs", "1", "--lr", "1e-4")
+    assert h["val"][0] < scratch["val"][0]           # it did start from the trained weights
+    st = torch.load(run / "checkpoint.pt", weights_only=False)
+    assert st["sample_config"]["fresh_share"] == 0.3 and st["sample_config"]["phaseless_history"] == 0.2
+    assert st["args"]["init_from"] == str(exported)
+    assert st["base_info"]["epochs"] == 2 and st["base_info"]["history"]["train"] == ref_hist["train"]
+    for k in ("x_mean", "x_std", "y_mean", "y_std"):
+        assert torch.equal(st["model"][k], ref[k])
+
+
+def test_the_fine_tuned_export_names_its_base_run_in_metadata_and_card(banks, work, exported):
+    from training.model_card import write_card
+    run = work / "moe_ft"                    # made by the fine-tuning test above
+    if not (run / "checkpoint.pt").exists():
+        moe_train(banks, run, "--init-from", str(exported), "--epochs", "1", "--lr", "1e-4",
+                  "--fresh-share", "0.3", "--phaseless-history", "0.2")
+    batch = banks[1].sample(np.random.default_rng(3), 64)[0]
+    out = export_onnx.export("tiny_ft", work / "ft" / "model.onnx", None, batch, run / "checkpoint.pt")
+    info = json.loads({p.key: p.value for p in onnx.load(str(out)).metadata_props}["phasebetween.info"])
+    assert info["base_model"]["epochs"] == 2 and info["epochs"] == 1
+    assert info["training_config"]["samples"]["fresh_share"] == 0.3
+    card = write_card(out).read_text()
+    assert "Fine-tuned from a base run of 2 epochs" in card and "3 epochs in all" in card
+    assert "Non-commercial" in card and "Bandai Namco Research Inc." in card

@@ -46,8 +46,10 @@ def test_pipeline_runs_the_steps_in_order(tmp_path, monkeypatch, capsys):
         "python -m training.prepare --workers 2",
         "python -m training.train_pae --epochs 8 --samples 50000 --threads 2",
         "python -m training.train_moe --epochs 14 --samples 500000 --threads 2",
+        "python -m training.train_moe --run moe_ft --init-from runs/moe/checkpoint.pt --epochs 10 --samples 500000 "
+        "--lr 2.5e-4 --seed 34567 --fresh-share 0.25 --phaseless-history 0.2 --threads 2",
         "python -m training.train_moe --zero-phase --epochs 14 --samples 500000 --threads 2",
-        "python -m training.export_onnx",
+        "python -m training.export_onnx --run moe_ft",
     ]
 
 
