@@ -1,7 +1,8 @@
 """Which gaps to fill: the active action's channelbag, its key frames, the selected ones.
 
 Key selection is Blender's per-key ``select_control_point`` flag, shared by the
-Dope Sheet and the Graph Editor; keys on any pose bone's channel count.
+Dope Sheet and the Graph Editor. Only keys on the bones the model drives count:
+keys on other bones (fingers, twist bones, props) never split or bound a gap.
 """
 from __future__ import annotations
 
@@ -28,8 +29,21 @@ def channelbag_of(obj):
     return None
 
 
-def bone_fcurves(channelbag) -> list:
-    return [fc for fc in channelbag.fcurves if fc.data_path.startswith("pose.bones[")]
+def bone_fcurves(channelbag, bones=None) -> list:
+    """F-curves of pose bones; only of the named ``bones`` (a collection of bone names) if given."""
+    out = [fc for fc in channelbag.fcurves if fc.data_path.startswith("pose.bones[")]
+    if bones is None:
+        return out
+    names = set(bones)
+    return [fc for fc in out if bone_of(fc.data_path) in names]
+
+
+def bone_of(data_path: str) -> str | None:
+    """'pose.bones["Arm.L"].rotation_quaternion' -> 'Arm.L' (None if it is not a bone channel)."""
+    if not data_path.startswith('pose.bones["'):
+        return None
+    end = data_path.find('"]', 12)
+    return data_path[12:end] if end > 0 else None
 
 
 def key_frames(fcurves, selected_only: bool = False) -> np.ndarray:
@@ -73,7 +87,8 @@ def find_gaps(fcurves, current_frame: float, frame_range: tuple[float, float] | 
     """
     keys = key_frames(fcurves)
     if len(keys) < 2:
-        raise InputError(f"The action has {len(keys)} keyframe(s) on its bones: key at least two poses first.")
+        raise InputError(f"The action has {len(keys)} keyframe(s) on the bones the model drives: key at least "
+                         "two poses of the body first.")
     if frame_range is not None:
         lo, hi = frame_range
         inside = keys[(keys >= lo - FRAME_EPS) & (keys <= hi + FRAME_EPS)]

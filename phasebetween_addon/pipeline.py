@@ -190,11 +190,11 @@ def inbetween(obj, scene, settings: InbetweenSettings, progress: Callable[[int, 
               depsgraph=None) -> InbetweenSummary:
     """Fill the gaps of ``obj``'s action (see gaps.find_gaps) with the model's motion."""
     channelbag = _check_armature(obj)
-    bone_curves = gaps.bone_fcurves(channelbag)
-    gap_list = gaps.find_gaps(bone_curves, scene.frame_current + scene.frame_subframe, settings.frame_range)
     rig = armature_io.describe_rig(obj)
     retargeter = armature_io.retargeter_for(obj, rig)
     mapped = [rig.names[b] for b in retargeter.mapped_bones]
+    bone_curves = gaps.bone_fcurves(channelbag, mapped)     # keys on unmapped bones never split a gap
+    gap_list = gaps.find_gaps(bone_curves, scene.frame_current + scene.frame_subframe, settings.frame_range)
     rotation_channels.refuse_axis_angle(mapped, [rig.rotation_modes[b] for b in retargeter.mapped_bones])
     fcurves = armature_io.fcurve_table(channelbag)
     channels = _written_channels(rig, retargeter)

@@ -170,6 +170,32 @@ def _travel(hips):
     return span, along, lateral
 
 
+@pytest.mark.parametrize("mode", ["playhead", "all keys"])
+def test_keys_on_unmapped_bones_never_split_a_gap(keyed, model, tiny_model, mode):
+    """The extra bones (fingers, twist, props) have keys inside the gap; gaps are bounded by the mapped bones'
+    keys only: with nothing selected and the playhead inside the gap, and in batch mode over every key (the
+    bake command's default), the one gap filled is KEY_A..KEY_B and the extra bones' curves are untouched."""
+    from phasebetween_addon import pipeline
+
+    ob = keyed.ob
+    h.select_keys(ob, [])
+    before = h.snapshot(ob)
+    extra_before = {k: v for k, v in before.items() if k[0].split('"')[1] in keyed.extra}
+    scene = bpy.context.scene
+    scene.frame_set(rb.INSIDE_KEYS[0] + 2)
+    with h.spy_fill(model) as calls:
+        if mode == "playhead":
+            assert h.run_inbetween(ob, model_path=tiny_model) == {"FINISHED"}
+        else:
+            settings = pipeline.InbetweenSettings(model_path=tiny_model, frame_range=(float("-inf"), float("inf")))
+            summary = pipeline.inbetween(ob, scene, settings)
+            assert summary.gaps == ((rb.KEY_A, rb.KEY_B),)
+    (request,), fps, _ = calls[0]
+    assert round(request.duration_s * fps) == rb.KEY_B - rb.KEY_A
+    after = h.snapshot(ob)
+    h.assert_same({k: after[k] for k in extra_before}, extra_before)
+
+
 @pytest.mark.needs_model
 def test_trained_model_end_to_end(keyed, quality_model):
     ob = keyed.ob
