@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .armature_io import bone_data_path
 from .runtime_bridge import InputError
 
 FRAME_EPS = 1e-3
@@ -31,19 +32,10 @@ def channelbag_of(obj):
 
 def bone_fcurves(channelbag, bones=None) -> list:
     """F-curves of pose bones; only of the named ``bones`` (a collection of bone names) if given."""
-    out = [fc for fc in channelbag.fcurves if fc.data_path.startswith("pose.bones[")]
     if bones is None:
-        return out
-    names = set(bones)
-    return [fc for fc in out if bone_of(fc.data_path) in names]
-
-
-def bone_of(data_path: str) -> str | None:
-    """'pose.bones["Arm.L"].rotation_quaternion' -> 'Arm.L' (None if it is not a bone channel)."""
-    if not data_path.startswith('pose.bones["'):
-        return None
-    end = data_path.find('"]', 12)
-    return data_path[12:end] if end > 0 else None
+        return [fc for fc in channelbag.fcurves if fc.data_path.startswith("pose.bones[")]
+    prefixes = tuple(bone_data_path(name, "") for name in bones)
+    return [fc for fc in channelbag.fcurves if fc.data_path.startswith(prefixes)]
 
 
 def key_frames(fcurves, selected_only: bool = False) -> np.ndarray:

@@ -100,30 +100,23 @@ def evaluate(model, Xv, Yv):
     return tot / len(Xv)
 
 
-def initial_weights(path: pathlib.Path) -> dict:
-    """MoE state dict (weights and z-score buffers) of an exported ``.onnx`` model or a ``checkpoint.pt``."""
+def starting_point(path: pathlib.Path) -> tuple[dict, dict]:
+    """(MoE state dict with the z-score buffers, base run info {epochs, history, training_config}) of an exported
+    ``.onnx`` model or a ``checkpoint.pt`` (a bare state dict has no run info: its values are None)."""
     if path.suffix == ".onnx":
         import onnx
         from onnx import numpy_helper
-        inits = onnx.load(str(path)).graph.initializer
-        return {i.name.removeprefix("model."): torch.from_numpy(numpy_helper.to_array(i).copy()) for i in inits}
-    st = torch.load(path, weights_only=False)
-    return st["model"] if "model" in st else st
-
-
-def base_run_info(path: pathlib.Path) -> dict:
-    """Provenance of the run a fine-tuning starts from: {epochs, history, training_config} (what is known)."""
-    if path.suffix == ".onnx":
-        import onnx
-        props = {p.key: p.value for p in onnx.load(str(path), load_external_data=False).metadata_props}
-        info = json.loads(props.get("phasebetween.info", "{}"))
-        return {k: info.get(k) for k in ("epochs", "history", "training_config")}
+        m = onnx.load(str(path))
+        state = {i.name.removeprefix("model."): torch.from_numpy(numpy_helper.to_array(i).copy())
+                 for i in m.graph.initializer}
+        info = json.loads({p.key: p.value for p in m.metadata_props}.get("phasebetween.info", "{}"))
+        return state, {k: info.get(k) for k in ("epochs", "history", "training_config")}
     st = torch.load(path, weights_only=False)
     if "model" not in st:
-        return {"epochs": None, "history": None, "training_config": None}
-    return {"epochs": st.get("epoch"), "history": st.get("history"),
-            "training_config": {"moe": st.get("moe_config"), "samples": st.get("sample_config"),
-                                "args": st.get("args")}}
+        return st, {"epochs": None, "history": None, "training_config": None}
+    return st["model"], {"epochs": st.get("epoch"), "history": st.get("history"),
+                         "training_config": {"moe": st.get("moe_config"), "samples": st.get("sample_config"),
+                                             "args": st.get("args")}}
 
 
 def parser() -> argparse.ArgumentParser:
@@ -159,8 +152,7 @@ def train(a, bank: SampleBank, vbank: SampleBank, rdir) -> dict:
     ckpt = rdir / "checkpoint.pt"
     torch.manual_seed(a.seed)
     torch.set_num_threads(a.threads)
-    scfg = SampleConfig(zero_phase=a.zero_phase, fresh_share=getattr(a, "fresh_share", 0.0),
-                        phaseless_history=getattr(a, "phaseless_history", 0.0))
+    scfg = SampleConfig(zero_phase=a.zero_phase, fresh_share=a.fresh_share, phaseless_history=a.phaseless_history)
     mcfg = MoEConfig(experts=a.experts, hidden=a.hidden, zero_gating=a.zero_phase)
     model = MoE(mcfg)
     opt = torch.optim.AdamW(model.parameters(), lr=a.lr, weight_decay=0.0)
@@ -174,9 +166,9 @@ def train(a, bank: SampleBank, vbank: SampleBank, rdir) -> dict:
         if "torch_rng" in st:      # older checkpoints lack it: the run then continues with a fresh stream
             torch.set_rng_state(st["torch_rng"])
         print(f"{run}: resumed at epoch {epoch}", flush=True)
-    elif getattr(a, "init_from", None):
-        model.load_state_dict(initial_weights(a.init_from))
-        base_info = base_run_info(a.init_from)
+    elif a.init_from:
+        state, base_info = starting_point(a.init_from)
+        model.load_state_dict(state)
         print(f"{run}: starting from the weights of {a.init_from.name}", flush=True)
     else:
         model.set_normalisation(*norm_stats(bank, scfg, a.norm_samples))

@@ -118,13 +118,9 @@ def train(args, run_dir: pathlib.Path = RUN_DIR, prepared: pathlib.Path | None =
 def extract(args, run_dir: pathlib.Path = RUN_DIR, prepared: pathlib.Path | None = None,
             out_dir: pathlib.Path | None = None) -> pathlib.Path:
     """Per-frame (phi, f, A) of every prepared take with the run's checkpoint -> ``out_dir`` (default phases_dir)."""
-    cfg = PAEConfig()
     torch.set_num_threads(args.threads)
     if (run_dir / "checkpoint.pt").exists():
-        st = torch.load(run_dir / "checkpoint.pt", weights_only=False)
-        model = PAE(cfg)
-        model.load_state_dict(st["model"])
-        model.eval()
+        model, _ = load_weights(run_dir / "checkpoint.pt")
     elif run_dir == RUN_DIR and SHIPPED_WEIGHTS.exists():
         print(f"pae extract: no run in {run_dir.name}/, using the committed weights", flush=True)
         model, _ = load_weights(SHIPPED_WEIGHTS)
@@ -142,7 +138,7 @@ def extract(args, run_dir: pathlib.Path = RUN_DIR, prepared: pathlib.Path | None
         (t,) = load_prepared(prepared, [meta["name"]])
         res = {}
         for p in ("std_", "mir_"):
-            res[p + "phase"] = take_phases(model, curves_of(t, p, cfg))
+            res[p + "phase"] = take_phases(model, curves_of(t, p, model.cfg))
         tmp = dst.with_suffix(".tmp.npz")
         np.savez(tmp, **res)
         os.replace(tmp, dst)

@@ -95,13 +95,16 @@ def test_tau_one_keeps_the_root_within_10cm_of_the_path(model, turn_takes, walk_
     the path over the gap."""
     gaps = [(t, g) for t in turn_takes for g in _turning_gaps(t)] + [(t, (10, 60)) for t in walk_takes[:2]]
     assert sum(1 for t, _ in gaps if any(t is u for u in turn_takes)) >= 6, "need curved validation paths"
-    bad = []
+    bad, worst = [], []
     for take, (s, L) in gaps:
         req = _path_request(take, key_request, s, L, 1.0)
         res, = model.fill([req], 30.0)
         d = distance_to_polyline(res.hips_pos, req.path)
+        worst.append(d.max())
         if d.max() > 0.10:
             bad.append(f"{take['name']} frames {s}+{L}: max distance {100 * d.max():.1f} cm")
+    print(f"\nHips from the path over {len(gaps)} gaps: worst {100 * max(worst):.1f} cm, mean of the gaps' worst "
+          f"{100 * np.mean(worst):.1f} cm")
     assert not bad, "\n".join(bad)
 
 
@@ -133,11 +136,13 @@ def test_style_changes_the_motion_measurably_and_auto_works(model, walk_takes, k
         rot_end, pos_end, rot_start, pos_start = key_residuals(res, req)
         assert max(rot_end, rot_start) < 1e-6 and max(pos_end, pos_start) < 1e-9
         assert np.all(np.isfinite(res.local_rot))
-    weak = []
+    weak, nearest = [], []
     for s in model.styles:
         diffs = [np.mean(np.linalg.norm(_world(a) - _world(b), axis=-1))
                  for other in model.styles if other != s for a, b in zip(out[s], out[other])]
+        nearest.append(np.min(diffs))
         if np.min(diffs) > 0.01:
             continue
         weak.append(f"{s}: nearest other style differs by {100 * np.min(diffs):.2f} cm on average")
+    print(f"\nnearest other style: at least {100 * min(nearest):.2f} cm on average")
     assert not weak, "\n".join(weak)

@@ -112,6 +112,7 @@ def test_no_pop_at_either_key_on_validation_takes(model, varied_takes, walk_take
             if bad:
                 i = 0 if which == "start" else -1
                 above.append(f"{name} at the {which} key: {np.degrees(ang[i]):.2f} deg {100 * dist[i]:.1f} cm")
+    print(f"\nkey steps above their gap's p90: {len(above)} of {n} (real motion {real_above})")
     assert len(above) / n <= real_above / n + 0.1, (f"{len(above)} of {n} key steps above p90 (real motion: "
                                                       f"{real_above}):\n" + "\n".join(above))
 

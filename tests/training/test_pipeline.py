@@ -272,8 +272,8 @@ def test_a_fine_tuning_run_starts_from_the_exported_weights(exported, banks, wor
     the runtime-like phase sampling."""
     ref_st = torch.load(moe_run / "checkpoint.pt", weights_only=False)
     ref, ref_hist = ref_st["model"], ref_st["history"]
-    assert_same_state(train_moe.initial_weights(exported), ref)
-    assert_same_state(train_moe.initial_weights(moe_run / "checkpoint.pt"), ref)
+    assert_same_state(train_moe.starting_point(exported)[0], ref)
+    assert_same_state(train_moe.starting_point(moe_run / "checkpoint.pt")[0], ref)
     run = work / "moe_ft"
     h = moe_train(banks, run, "--init-from", str(exported), "--epochs", "1", "--lr", "1e-4",
                   "--fresh-share", "0.3", "--phaseless-history", "0.2")
