@@ -12,7 +12,7 @@ from typing import Callable
 
 import numpy as np
 
-from . import armature_io, fcurve_io, gaps, path_sampling, rig_io, rotation_channels
+from . import armature_io, fcurve_io, gaps, path_sampling, rig_io, rotation_channels, safety_checks
 from .runtime_bridge import GapRequest, InputError, load_inbetweener, runtime_module, skeleton
 
 path_fit = runtime_module("path")
@@ -54,9 +54,11 @@ def scene_fps(scene) -> float:
 def _check_armature(obj):
     if obj is None or obj.type != "ARMATURE":
         raise InputError("Select an armature: the active object is " + ("nothing." if obj is None else f"'{obj.name}' ({obj.type.lower()})."))
+    safety_checks.refuse_uneditable(obj)
     channelbag = gaps.channelbag_of(obj)
     if channelbag is None:
-        raise InputError(f"Armature '{obj.name}' has no action: key at least two poses first.")
+        raise InputError(safety_checks.missing_action_message(obj))
+    safety_checks.refuse_non_uniform_scale(obj)
     return channelbag
 
 
@@ -216,7 +218,7 @@ def inbetween(obj, scene, settings: InbetweenSettings, progress: Callable[[int, 
     results = model.fill(requests, fps, progress=progress)
     solved = _solve_channels(fcurves, rig, retargeter, results, gap_list, fps)
     updates = _channel_updates(fcurves, rig, channels, gap_list, solved)
-    warnings = _warnings(fcurves, rig, channels, retargeter)
+    warnings = _warnings(fcurves, rig, channels, retargeter) + safety_checks.override_warnings(obj, mapped)
     n_curves = _write(channelbag, fcurves, rig, updates)
     n_frames = sum(len(f) for f, _r, _l in solved)
     return InbetweenSummary(tuple(gap_list), n_frames, n_curves, warnings)
