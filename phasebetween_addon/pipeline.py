@@ -219,6 +219,7 @@ def inbetween(obj, scene, settings: InbetweenSettings, progress: Callable[[int, 
     solved = _solve_channels(fcurves, rig, retargeter, results, gap_list, fps)
     updates = _channel_updates(fcurves, rig, channels, gap_list, solved)
     warnings = _warnings(fcurves, rig, channels, retargeter) + safety_checks.override_warnings(obj, mapped)
+    warnings += safety_checks.nla_time_warnings(obj)
     n_curves = _write(channelbag, fcurves, rig, updates)
     n_frames = sum(len(f) for f, _r, _l in solved)
     return InbetweenSummary(tuple(gap_list), n_frames, n_curves, warnings)

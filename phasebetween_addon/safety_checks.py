@@ -2,6 +2,7 @@
 
     refuse_uneditable(obj)                 linked / non-editable rig or action -> InputError (how to make it local)
     missing_action_message(obj) -> str     why there is no channelbag to fill (no action, NLA strips only, no slot)
+    nla_time_warnings(obj) -> (str, ...)   tweak mode on a strip that maps the action's frames to other scene frames
     refuse_non_uniform_scale(obj)          world matrix with non-uniform scale or shear -> InputError
     override_warnings(obj, bones) -> (str, ...)   active constraints and drivers acting on the mapped bones
 
@@ -72,6 +73,19 @@ def missing_action_message(obj) -> str:
         return (f"Action '{ad.action.name}' has no keys for armature '{obj.name}' (no action slot assigned, or "
                 "its slot has no channels): pick the slot in the Action Editor, or key at least two poses first.")
     return f"Armature '{obj.name}' has no action: key at least two poses first."
+
+
+def nla_time_warnings(obj) -> tuple[str, ...]:
+    """A warning when the action is tweaked in an NLA strip that moves, scales or repeats its time."""
+    ad = obj.animation_data
+    if ad is None or not ad.use_tweak_mode or ad.action is None:
+        return ()
+    probe = (0.0, 100.0)
+    if all(abs(ad.nla_tweak_strip_time_to_scene(f) - f) < 1e-4 for f in probe):
+        return ()
+    return (f"Action '{ad.action.name}' is tweaked in an NLA strip that moves or scales its time: gaps are "
+            "filled in the action's own frames (the selected keys are right, but the playhead and --frames are "
+            "read as action frames, and a scaled strip plays the in-between faster or slower).",)
 
 
 def _uniform(matrix: np.ndarray) -> bool:

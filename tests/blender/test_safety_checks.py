@@ -226,17 +226,55 @@ def _push_to_nla(ob):
     return strip
 
 
-def _strip_snapshot(strip) -> dict:
-    bag = strip.action.layers[0].strips[0].channelbag(strip.action.slots[0])
+def _action_snapshot(action) -> dict:
+    """Like addon_helpers.snapshot, for an action no object has assigned (its first slot)."""
+    bag = action.layers[0].strips[0].channelbag(action.slots[0])
     return {(fc.data_path, fc.array_index): h.curve_keys(fc) for fc in bag.fcurves}
 
 
 def test_action_only_in_the_nla_says_so(rig, tiny_model):
     strip = _push_to_nla(rig)
-    before = _strip_snapshot(strip)
+    before = _action_snapshot(strip.action)
     with pytest.raises(RuntimeError, match=r"no active action: its animation is in NLA strips \('walk strip'.*Tab"):
         h.run_inbetween(rig, model_path=tiny_model)
-    h.assert_same(_strip_snapshot(strip), before)
+    h.assert_same(_action_snapshot(strip.action), before)
+
+
+def _tweak(ob, start: float | None = None):
+    """Push the action into a strip (moved to frame ``start`` if given) and tweak it, as Tab in the NLA editor."""
+    strip = _push_to_nla(ob)
+    if start is not None:
+        strip.frame_start_ui = start
+    ad = ob.animation_data
+    ad.nla_tracks.active = ad.nla_tracks[0]
+    strip.select = True
+    ad.use_tweak_mode = True
+    assert ad.action is not None
+
+
+def test_tweaking_the_strip_as_advised_makes_it_work(rig, tiny_model, capfd):
+    _tweak(rig)
+    capfd.readouterr()
+    fills_and_undoes(rig.name, tiny_model)
+    out, err = capfd.readouterr()
+    assert "NLA strip that moves" not in out + err
+
+
+def test_tweaking_a_moved_strip_warns_about_its_time(rig, tiny_model, capfd):
+    _tweak(rig, start=11.0)   # the strip plays the action 10 frames later
+    assert rig.animation_data.nla_tweak_strip_time_to_scene(41.0) == pytest.approx(51.0)
+    capfd.readouterr()
+    assert h.run_inbetween(rig, model_path=tiny_model) == {"FINISHED"}
+    out, err = capfd.readouterr()
+    assert "is tweaked in an NLA strip that moves or scales its time" in out + err
+
+
+def test_action_without_a_slot_says_so(rig, tiny_model):
+    rig.animation_data.action_slot = None
+    before = _action_snapshot(rig.animation_data.action)
+    with pytest.raises(RuntimeError, match="Action 'walk' has no keys for armature 'walk' .*pick the slot"):
+        h.run_inbetween(rig, model_path=tiny_model)
+    h.assert_same(_action_snapshot(rig.animation_data.action), before)
 
 
 def test_armature_without_any_animation_still_says_no_action(rig, tiny_model):
