@@ -5,7 +5,7 @@ import traceback
 
 import bpy
 
-from . import pipeline, preferences, rig_io, runtime_bridge
+from . import pipeline, preferences, rig_io, runtime_bridge, safety_checks
 from .runtime_bridge import PhaseBetweenError
 
 
@@ -127,6 +127,8 @@ class PHASEBETWEEN_OT_detect_rig(bpy.types.Operator):
     def execute(self, context):
         obj = context.active_object
         try:
+            if obj is not None and obj.type == "ARMATURE":
+                safety_checks.refuse_unsaved_rig_map(obj)
             rig_map = rig_io.rig_map_for_preset(obj, self.preset)
         except PhaseBetweenError as exc:
             self.report({"ERROR"}, str(exc))

@@ -1,6 +1,7 @@
 """What the fill refuses or warns about before it changes anything.
 
     refuse_uneditable(obj)                 linked / non-editable rig or action -> InputError (how to make it local)
+    refuse_unsaved_rig_map(obj)            armature data whose rig map would not be saved (linked, overridden)
     missing_action_message(obj) -> str     why there is no channelbag to fill (no action, NLA strips only, no slot)
     nla_time_warnings(obj) -> (str, ...)   tweak mode on a strip that maps the action's frames to other scene frames
     refuse_non_uniform_scale(obj)          world matrix with non-uniform scale or shear -> InputError
@@ -53,6 +54,18 @@ def refuse_uneditable(obj) -> None:
             f"Action '{action.name}' of armature '{obj.name}' is {where}, so new keys could be neither saved nor "
             f"undone: make the action local ({MAKE_LOCAL}, or duplicate it in the Dope Sheet's Action Editor), "
             "then in-between. Nothing was changed.")
+
+
+def refuse_unsaved_rig_map(obj) -> None:
+    """Raise InputError when a rig map stored on the armature data would not be saved (linked or overridden data)."""
+    data = obj.data
+    if data.library is None and data.override_library is None:
+        return
+    where = f"linked from library '{_library_name(data)}'" if data.library is not None else "a library override"
+    raise InputError(
+        f"Armature data '{data.name}' is {where}, so a rig map stored on it would be lost on reload: make it "
+        f"local ({MAKE_LOCAL}) or map the rig in the library's file. In-between still works with the "
+        "auto-detected rig.")
 
 
 def _strip_names(ad) -> list[str]:

@@ -157,6 +157,19 @@ def test_linked_armature_data_alone_is_fine(library, tiny_model):
     fills_and_undoes(local.name, tiny_model)
 
 
+def test_detect_rig_refuses_to_store_a_map_on_linked_armature_data(library, tiny_model):
+    """The map would only live in memory: refused; the in-between still runs with the auto-detected rig."""
+    ob = editable_override(*library)
+    name = ob.name
+    with bpy.context.temp_override(active_object=ob, object=ob):
+        with pytest.raises(RuntimeError, match="Armature data 'walk' is linked from library .*lost on reload"):
+            bpy.ops.phasebetween.detect_rig()
+    assert not ob.data.phasebetween_rig.preset
+    _select_only(ob)
+    assert bpy.ops.object.make_local(type="SELECT_OBJECT") == {"FINISHED"}   # the action, not the data
+    fills_and_undoes(name, tiny_model)
+
+
 @pytest.mark.parametrize("case", ("linked object", "editable override"))
 def test_bake_cli_refuses_linked_rigs(library, tiny_model, tmp_path, case):
     ob = LINKED_CASES[case][0](*library)
