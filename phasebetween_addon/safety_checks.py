@@ -40,8 +40,8 @@ def refuse_uneditable(obj) -> None:
     override = obj.override_library
     if override is not None and override.is_system_override:
         raise InputError(
-            f"Armature '{obj.name}' is a non-editable library override: make it editable ({MAKE_OVERRIDE}, or "
-            "Outliner: right-click > Library Override > Make Editable), then in-between. Nothing was changed.")
+            f"Armature '{obj.name}' is a non-editable library override: select it and make it editable "
+            f"({MAKE_OVERRIDE}), then in-between. Nothing was changed.")
     ad = obj.animation_data
     action = ad.action if ad is not None else None
     if action is None:
@@ -64,8 +64,8 @@ def refuse_unsaved_rig_map(obj) -> None:
     where = f"linked from library '{_library_name(data)}'" if data.library is not None else "a library override"
     raise InputError(
         f"Armature data '{data.name}' is {where}, so a rig map stored on it would be lost on reload: make it "
-        f"local ({MAKE_LOCAL}) or map the rig in the library's file. In-between still works with the "
-        "auto-detected rig.")
+        f"local ({MAKE_LOCAL}) or map the rig in the library's file. In-between still works, with the "
+        "library's map or the auto-detected one.")
 
 
 def _strip_names(ad) -> list[str]:

@@ -123,7 +123,7 @@ def local_object_linked_action(path, name):
 
 LINKED_CASES = {
     "linked object": (linked_object, f"Armature 'walk' is linked from library '{LIBRARY}'.*Make Local"),
-    "system override": (system_override, "non-editable library override: make it editable"),
+    "system override": (system_override, r"non-editable library override: .* \(Object > Library Override > Make\)"),
     "editable override": (editable_override, f"Action 'walk' of armature 'walk' is linked from library '{LIBRARY}'"),
     "local object": (local_object_linked_action, "Action 'walk' .* linked .*make the action local"),
 }
@@ -145,6 +145,15 @@ def test_the_advised_make_local_makes_it_work(library, tiny_model, case):
     local = bpy.data.objects[name, None]
     assert local.library is None and local.animation_data.action.library is None
     fills_and_undoes(name, tiny_model)
+
+
+def test_the_advised_override_make_turns_a_system_override_editable(library, tiny_model):
+    """Object > Library Override > Make on the system override: editable now; its linked action is refused next."""
+    ob = system_override(*library)
+    _select_only(ob)
+    assert bpy.ops.object.make_override_library() == {"FINISHED"}
+    assert not ob.override_library.is_system_override
+    refuses(ob, LINKED_CASES["editable override"][1], tiny_model)
 
 
 def test_linked_armature_data_alone_is_fine(library, tiny_model):
