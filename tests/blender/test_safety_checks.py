@@ -307,8 +307,8 @@ def test_armature_without_any_animation_still_says_no_action(rig, tiny_model):
 
 # ------------------------------------------------------------------ constraints and drivers
 def add_overrides(ob):
-    """IK (chain 2) on LowerLeg_L, Child Of on Hand_R, a driver on Head; muted / zero-influence ones on
-    Spine and Neck, which must not be reported."""
+    """IK (chain 2) on LowerLeg_L, Child Of on Hand_R, Copy Rotation on Foot_R, a driver on Head; muted /
+    zero-influence ones on Spine and Neck, which must not be reported."""
     target = bpy.data.objects.new("Target", None)
     bpy.context.scene.collection.objects.link(target)
     target.location = (0.3, -0.2, 0.4)
@@ -316,6 +316,7 @@ def add_overrides(ob):
     ik = pb["LowerLeg_L"].constraints.new("IK")
     ik.target, ik.chain_count = target, 2
     pb["Hand_R"].constraints.new("CHILD_OF").target = target
+    pb["Foot_R"].constraints.new("COPY_ROTATION").target = target
     muted = pb["Spine"].constraints.new("COPY_ROTATION")
     muted.target, muted.mute = target, True
     weightless = pb["Neck"].constraints.new("COPY_TRANSFORMS")
@@ -326,7 +327,7 @@ def add_overrides(ob):
 
 
 WARNED = ("LowerLeg_L (Inverse Kinematics)", "UpperLeg_L (Inverse Kinematics on LowerLeg_L)", "Hand_R (Child Of)",
-          "Head (driver on rotation_euler)")
+          "Foot_R (Copy Rotation)", "Head (driver on rotation_euler)")
 
 
 def assert_warning(text: str):
