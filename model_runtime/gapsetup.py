@@ -3,10 +3,10 @@
 Cold start (no history): the past is the held start pose: past roots = the start root
 held still, zero velocities, past contacts from the start pose (height rule with zero
 speed), phases zero. With history, the past trajectory and contacts come from the real
-motion before the key. The phase buffer always starts at zero (the runtime has no phase
-encoder; the model is trained for that, see training/samples.py) and fills with the
-network's predictions (rollout.py). The future trajectory starts as the straight line to
-the target root over the gap.
+motion before the key. The phase buffer starts at zero (the runtime has no phase
+encoder; the model is trained for that, see training/samples.py) unless the request
+gives ``initial_phases``, and fills with the network's predictions (rollout.py). The
+future trajectory starts as the straight line to the target root over the gap.
 """
 from __future__ import annotations
 
@@ -15,9 +15,10 @@ import math
 
 import numpy as np
 
-from . import motion, quat
+from . import motion, phase, quat
 from . import trajectory as tr
 from .errors import InputError
+from .features import PHASE_CHANNELS
 from .kinematics import horizontal_unit
 from .rollout import DT, GapSetup
 from .skeleton import FPS, HIPS, SKELETON
@@ -46,6 +47,7 @@ class CleanRequest:
     style: str
     tau: float
     foot_ik: bool
+    initial_phases: np.ndarray | None = None   # (61, C, 3) (phi, f, A) of frames -30..+30, or None
 
 
 def _array(name, value, shape, where, allow_none=False):
@@ -132,7 +134,23 @@ def validate(req: GapRequest, index: int, fps: float, styles: tuple[str, ...], m
         raise InputError(f"{where}: tau must be a number in [0, 1], got {req.tau!r}") from None
     if not (0.0 <= tau <= 1.0):
         raise InputError(f"{where}: tau must be in [0, 1] (0 = free, 1 = follow the path), got {req.tau!r}")
-    return CleanRequest(q0, p0, q1, p1, duration, frames - 1, steps, hq, hp, path, style, tau, bool(req.foot_ik))
+    phases = _initial_phases(req.initial_phases, where)
+    return CleanRequest(q0, p0, q1, p1, duration, frames - 1, steps, hq, hp, path, style, tau, bool(req.foot_ik),
+                        phases)
+
+
+def _initial_phases(value, where) -> np.ndarray | None:
+    """Check ``initial_phases`` (31 or 61, C, 3) -> (61, C, 3) float64 (frames after 0 zero when 31 rows)."""
+    if value is None:
+        return None
+    p = _array("initial_phases", value, (None, PHASE_CHANNELS, 3), where)
+    if len(p) not in (tr.PIVOT + 1, tr.SAMPLES):
+        raise InputError(f"{where}: initial_phases has {len(p)} frames; give {tr.SAMPLES} (frames -{tr.PIVOT}.."
+                         f"+{tr.PIVOT} around the start key) or {tr.PIVOT + 1} (frames -{tr.PIVOT}..0)")
+    if np.any(p[..., 1:] < 0):
+        raise InputError(f"{where}: initial_phases has negative frequencies or amplitudes; each channel is "
+                         "(phase in cycles, frequency in Hz >= 0, amplitude >= 0)")
+    return np.concatenate([p, np.zeros((tr.SAMPLES - len(p),) + p.shape[1:])])
 
 
 def _ground(p):
@@ -180,4 +198,5 @@ def build_setup(c: CleanRequest, styles: tuple[str, ...]) -> GapSetup:
         goal_pos=gpos, goal_fwd=gfwd, target_pos=tpos, target_fwd=tR[..., :, 2], target_up=tR[..., :, 1],
         root_buffer=np.concatenate([past, future]), contact_buffer=np.array(contacts, dtype=np.float64),
         style=style_vector(None if c.style == AUTO else c.style, styles).astype(np.float64),
-        tau=c.tau, desired=desired)
+        tau=c.tau, desired=desired,
+        phase_buffer=None if c.initial_phases is None else phase.buffer_rows(c.initial_phases))

@@ -2,6 +2,7 @@
 
 A phase channel is stored as a unit vector u = (sin 2 pi phi, cos 2 pi phi), an
 amplitude A and a frequency F (Hz); phi is in cycles. The gating input is A * u.
+Given phases (a gap's ``initial_phases``) come as (phi, f, A), the PAE's layout.
 """
 from __future__ import annotations
 
@@ -49,3 +50,12 @@ def interpolate(u_prev, u_next, A_prev, A_next, F_prev, F_next, w):
     lerp A and F. u_* (..., 2), A_*/F_* (...), w broadcast over (...). Returns u, A, F."""
     delta = np.mod(phase_value(u_next) - phase_value(u_prev), 1.0)
     return advance(u_prev, w * delta), A_prev + (A_next - A_prev) * w, F_prev + (F_next - F_prev) * w
+
+
+def buffer_rows(phases) -> np.ndarray:
+    """Phases (..., 3) = (phi cycles, f Hz, A) -> stored samples (..., 4) = (sin 2 pi phi, cos 2 pi phi, A, F).
+
+    All zeros give the zero sample (u = (0, 1), A = F = 0), what a buffer without given phases holds.
+    """
+    p = np.asarray(phases, np.float64)
+    return np.concatenate([phase_vector(p[..., 0]), p[..., 2:3], p[..., 1:2]], axis=-1)

@@ -56,6 +56,7 @@ class GapSetup:
     style: np.ndarray               # (S,)
     tau: float = 0.0
     desired: np.ndarray | None = None   # (steps + 32, 9) desired root at frames 0..steps+31, or None
+    phase_buffer: np.ndarray | None = None  # (61, C, 4) (sin, cos, A, F) of frames -30..+30, or None: all zero
 
 
 @dataclasses.dataclass
@@ -98,6 +99,9 @@ def rollout(run, setups: list[GapSetup], options: FillOptions = FillOptions(), p
     M_goal = yaw_matrix(goal_fwd)
     pbuf = np.zeros((B, tr.SAMPLES, PHASE_CHANNELS, 4))   # (u_x, u_y, A, F); u = (sin, cos) of phase 0
     pbuf[..., 1] = 1.0
+    for b, s in enumerate(g):
+        if s.phase_buffer is not None:
+            pbuf[b] = s.phase_buffer
 
     out_R = np.zeros((K, B) + R.shape[1:])
     out_hips = np.zeros((K, B, 3))

@@ -22,6 +22,9 @@ class GapRequest:
     style: str = "AUTO"              # "AUTO" or one of Inbetweener.styles
     tau: float = 0.0                 # 0 = fully autoregressive, 1 = follow `path` (ignored when path is None)
     foot_ik: bool = True
+    initial_phases: np.ndarray | None = None  # (61, C, 3) phase manifold of frames -30..+30 around the start key
+    #   (or (31, C, 3): frames -30..0, the later keys zero), C = features.PHASE_CHANNELS, per channel
+    #   (phi in cycles, f in Hz, A >= 0), the PAE's per-frame layout; None = every phase zero (the default)
 
 
 @dataclasses.dataclass(frozen=True)
