@@ -2,6 +2,7 @@
 
     python tools/eval_report.py [--model PATH] [--model-no-phase PATH] [--lengths 5,15,...]
         [--limit N] [--from-json docs/evaluation.json] [--methods ...] [--cold-methods ...]
+        [--no-whole-take | --whole-take-only] [--whole-take-methods model,oracle_phase,interp,bezier]
 
 Runs tools/evaluate.py's evaluation on the validation takes (the names in
 training/validation_split.txt, read from training.data_access.dataset_root()) in both
@@ -12,6 +13,9 @@ docs/evaluation.md. The baselines do not depend on the mode, so they run once. T
 hand-written summary between the SUMMARY markers of an existing docs/evaluation.md is kept.
 ``--from-json`` only regenerates the page and the metric plot from saved results;
 ``--add-to-json`` runs only the methods named and adds them to the saved results.
+The whole-take gap evaluation (``tools/evaluate.py --whole-take``: gaps of 30 and 60 frames cut
+from every validation take, joint error and root timing per content group) runs after them and
+is stored under "whole_take"; ``--whole-take-only`` runs just that and keeps the saved rest.
 """
 from __future__ import annotations
 
@@ -28,7 +32,7 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 from tools import evaluate as ev  # noqa: E402
-from tools.evaluation import data, methods, plots, report, scoring  # noqa: E402
+from tools.evaluation import data, gap_report, gaps, methods, plots, report, scoring, whole_take  # noqa: E402
 from tools.evaluation.normalisation import load_norm_stats, validation_folder, validation_names  # noqa: E402
 from tools.evaluation.progress import Progress  # noqa: E402
 
@@ -141,7 +145,23 @@ def add_to_saved(saved: dict, results: dict, info: dict) -> dict:
     return saved
 
 
-def write_page(results: dict, info: dict, a) -> None:
+def run_whole_take(a) -> dict:
+    """The whole-take gap evaluation on the validation split (its JSON dict, with the machine)."""
+    folder = validation_folder()
+    takes = data.load_takes(folder, names=validation_names())
+    chosen = ev.parse_whole_take_methods(a.whole_take_methods)
+    model = ev.load_models(a.model, None, True, False, a.threads)["main"]
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"eval_report: whole-take gaps on {len(takes)} validation takes, methods {chosen}", file=sys.stderr)
+    whole = ev.run_whole_take(takes, gaps.take_groups(folder, takes), ev.parse_lengths(a.whole_take_lengths),
+                              model, chosen, a.limit)
+    whole["model"] = ev.shown_path(model.session.path)
+    whole["machine"] = (f"{os.cpu_count()} CPU cores, load average {load:.1f} at the start, "
+                        f"onnxruntime with {a.threads} threads")
+    return whole
+
+
+def write_page(results: dict, info: dict, a, whole: dict | None = None) -> None:
     a.img_dir.mkdir(parents=True, exist_ok=True)
     plots.metric_curves(results, a.img_dir / "eval_metrics.png", scoring.METRICS,
                         info.get("trained_max_gap_frames") or 60)
@@ -150,7 +170,16 @@ def write_page(results: dict, info: dict, a) -> None:
     if (a.img_dir / "eval_walk_strip.png").is_file() and info.get("strip_caption"):
         images["strip"] = rel(a.img_dir / "eval_walk_strip.png")
     summary = f"{SUMMARY_START}\n{kept_summary(a.out)}\n{SUMMARY_END}"
-    a.out.write_text(report.markdown(results, images, info, summary), encoding="utf-8")
+    text = report.markdown(results, images, info, summary)
+    if whole:
+        text += "\n" + gap_report.markdown(whole, whole)
+    a.out.write_text(text, encoding="utf-8")
+
+
+def strip_per_gap(whole: dict) -> dict:
+    """The whole-take result without its per-gap lists (the page needs the summaries only)."""
+    return {**whole, "lengths": {n: {k: v for k, v in e.items() if k != "per_gap"}
+                                 for n, e in whole["lengths"].items()}}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -171,6 +200,13 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--img-dir", type=Path, default=DOCS / "img")
     ap.add_argument("--json", type=Path, default=DOCS / "evaluation.json")
     ap.add_argument("--from-json", type=Path, help="skip the evaluation; rebuild the page from this file")
+    ap.add_argument("--no-whole-take", action="store_true", help="skip the whole-take gap evaluation")
+    ap.add_argument("--whole-take-only", action="store_true", help="run only the whole-take gap evaluation and "
+                    "store it in the saved --json results")
+    ap.add_argument("--whole-take-lengths", default=",".join(map(str, gaps.LENGTHS)))
+    ap.add_argument("--whole-take-methods", default=",".join(whole_take.DEFAULT_METHODS))
+    ap.add_argument("--whole-take-json", type=Path, help="also write the whole-take result with its per-gap "
+                    "numbers here (with --whole-take-only)")
     ap.add_argument("--add-to-json", action="store_true", help="run only --methods/--cold-methods and add "
                     "them to the saved --json results (same models), e.g. --methods model_pure --cold-methods ''")
     return ap
@@ -180,19 +216,39 @@ def main(argv=None) -> int:
     a = build_parser().parse_args(argv)
     if a.from_json:
         saved = json.loads(a.from_json.read_text(encoding="utf-8"))
-        write_page(saved["results"], saved["info"], a)
+        write_page(saved["results"], saved["info"], a, saved.get("whole_take"))
         print(f"eval_report: wrote {ev.shown_path(a.out)} from {ev.shown_path(a.from_json)}")
+        return 0
+    if a.whole_take_only:
+        saved = json.loads(a.json.read_text(encoding="utf-8"))
+        try:
+            whole = run_whole_take(a)
+        except (data.DataError, FileNotFoundError, ValueError) as e:
+            raise SystemExit(f"eval_report: {e}")
+        if a.whole_take_json:
+            a.whole_take_json.parent.mkdir(parents=True, exist_ok=True)
+            a.whole_take_json.write_text(json.dumps(whole, indent=1) + "\n", encoding="utf-8")
+        saved["whole_take"] = strip_per_gap(whole)
+        a.json.write_text(json.dumps(saved, indent=1) + "\n", encoding="utf-8")
+        write_page(saved["results"], saved["info"], a, saved["whole_take"])
+        print(ev.whole_take_summary(saved["whole_take"]))
+        print(f"eval_report: wrote {ev.shown_path(a.out)} and {ev.shown_path(a.json)} "
+              f"({saved['whole_take']['seconds']} s)")
         return 0
     try:
         results, info, _ = run(a, draw_strip=not a.add_to_json)
     except (data.DataError, FileNotFoundError, ValueError) as e:
         raise SystemExit(f"eval_report: {e}")
+    whole = None
     if a.add_to_json:
         saved = add_to_saved(json.loads(a.json.read_text(encoding="utf-8")), results, info)
-        results, info = saved["results"], saved["info"]
+        results, info, whole = saved["results"], saved["info"], saved.get("whole_take")
+    elif not a.no_whole_take:
+        whole = strip_per_gap(run_whole_take(a))
     a.json.parent.mkdir(parents=True, exist_ok=True)
-    a.json.write_text(json.dumps({"info": info, "results": results}, indent=1) + "\n", encoding="utf-8")
-    write_page(results, info, a)
+    a.json.write_text(json.dumps({"info": info, "results": results, **({"whole_take": whole} if whole else {})},
+                                 indent=1) + "\n", encoding="utf-8")
+    write_page(results, info, a, whole)
     print(ev.summary_table(results["history"]))
     print(f"eval_report: wrote {ev.shown_path(a.out)}, {ev.shown_path(a.json)} and plots in "
           f"{ev.shown_path(a.img_dir)} ({info['seconds']} s)")

@@ -3,6 +3,7 @@
     python tools/evaluate.py --data DIR [--lengths 5,15,30,45,60,90,120] [--json OUT.json]
         [--cold-start] [--model PATH] [--model-no-phase PATH] [--norm-stats PATH] [--limit N]
         [--methods model,interp,...] [--dump-bvh DIR [--dump-methods all]]
+    python tools/evaluate.py --data DIR --whole-take [--lengths 30,60] [--methods model,oracle_phase,interp,bezier]
 
 Every ``*.bvh`` below DIR (subfolders included) on the training skeleton at 30 fps is cut
 into windows of N + 20 frames every 40 frames for each transition length N (10 context
@@ -20,6 +21,12 @@ Progress goes to stderr; the JSON goes to --json (and a summary table to stdout)
                         "model": {"L2P", "L2Q", "NPSS", "foot_skate", "aju", "end_pos_cm", "end_rot_deg"},
                         "interp": {...}, "bezier": {...}, "model_no_bidir": {...}, "model_no_phase": {...}}, ...},
      "seconds", "model", "model_no_phase", "norm_stats"}
+
+``--whole-take`` instead cuts gaps from every take, short ones included (tools/evaluation/gaps.py:
+start keys 3 frames in, then every 40 frames; cold start), and reports the joint error and the root's
+timing (progress error, arrival, backtrack, overshoot) per content group; methods model,
+oracle_phase (the capture's PAE phases as starting phases; needs torch), interp, bezier. JSON layout:
+tools/evaluation/whole_take.py.
 """
 from __future__ import annotations
 
@@ -33,7 +40,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from tools.evaluation import data, dump, methods, scoring  # noqa: E402
+from tools.evaluation import data, dump, gaps, methods, scoring, whole_take  # noqa: E402
 from tools.evaluation.normalisation import DEFAULT_PATH as NORM_STATS_PATH, load_norm_stats  # noqa: E402
 from tools.evaluation.progress import Progress  # noqa: E402
 
@@ -175,7 +182,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     ap.add_argument("--data", type=Path, required=True, help="folder of BVH takes (searched recursively)")
-    ap.add_argument("--lengths", default=",".join(map(str, DEFAULT_LENGTHS)), help="transition lengths, frames")
+    ap.add_argument("--lengths", help="transition lengths, frames (default: "
+                    f"{','.join(map(str, DEFAULT_LENGTHS))}; with --whole-take {','.join(map(str, gaps.LENGTHS))})")
     ap.add_argument("--json", type=Path, help="write the results here")
     ap.add_argument("--cold-start", action="store_true", help="no history: the model sees only the two keys")
     ap.add_argument("--model", type=Path, help="model .onnx (default: the shipped model)")
@@ -183,8 +191,10 @@ def build_parser() -> argparse.ArgumentParser:
                     f"{shown_path(NO_PHASE_DEFAULT)} if present)")
     ap.add_argument("--norm-stats", type=Path, help=f"L2P statistics (default: {shown_path(NORM_STATS_PATH)})")
     ap.add_argument("--limit", type=int, help="at most this many windows per length, evenly picked")
-    ap.add_argument("--methods", default=",".join(ALL_METHODS), help="comma-separated, from " +
-                    ", ".join(KNOWN_METHODS))
+    ap.add_argument("--methods", help=f"comma-separated, from {', '.join(KNOWN_METHODS)} (default: "
+                    f"{','.join(ALL_METHODS)}); with --whole-take from {', '.join(whole_take.KNOWN_METHODS)}")
+    ap.add_argument("--whole-take", action="store_true", help="gaps cut from every take (cold start), joint "
+                    "error and root timing per content group")
     ap.add_argument("--dump-bvh", type=Path, help="write every generated window as BVH into this folder")
     ap.add_argument("--dump-methods", help="methods to dump (default: the model methods; 'all' adds the "
                     "baselines and ground_truth)")
@@ -195,8 +205,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     a = build_parser().parse_args(argv)
-    lengths = parse_lengths(a.lengths)
-    chosen = parse_methods(a.methods)
+    if a.whole_take:
+        return main_whole_take(a)
+    lengths = parse_lengths(a.lengths or ",".join(map(str, DEFAULT_LENGTHS)))
+    chosen = parse_methods(a.methods or ",".join(ALL_METHODS))
     no_phase = a.model_no_phase or (NO_PHASE_DEFAULT if NO_PHASE_DEFAULT.is_file() else None)
     if a.model_no_phase is not None and not a.model_no_phase.is_file():
         raise SystemExit(f"evaluate: --model-no-phase {a.model_no_phase} does not exist")
@@ -224,6 +236,67 @@ def main(argv=None) -> int:
         a.json.write_text(json.dumps(result, indent=1, sort_keys=False) + "\n", encoding="utf-8")
     print(summary_table(result))
     print(f"{result['windows']} windows over {len(lengths)} lengths in {result['seconds']} s", file=sys.stderr)
+    return 0
+
+
+def parse_whole_take_methods(text: str | None) -> list[str]:
+    chosen = [m.strip() for m in (text or ",".join(whole_take.DEFAULT_METHODS)).split(",") if m.strip()]
+    unknown = sorted(set(chosen) - set(whole_take.KNOWN_METHODS))
+    if unknown or not chosen:
+        raise SystemExit(f"evaluate: unknown whole-take methods {unknown or text!r}; choose from "
+                         f"{', '.join(whole_take.KNOWN_METHODS)}")
+    return chosen
+
+
+def run_whole_take(takes, groups, lengths, model, chosen, limit, quiet: bool = False, progress=None) -> dict:
+    """whole_take.evaluate with a progress bar (its own unless one is given); adds the limit to the result."""
+    n_model = sum(m not in whole_take.BASELINES for m in chosen)
+    prog = progress or Progress(whole_take.planned_frames(takes, lengths, limit, n_model), quiet=quiet)
+    try:
+        result = whole_take.evaluate(takes, groups, lengths, model, chosen, limit, prog)
+    except RuntimeError as e:
+        raise SystemExit(f"evaluate: {e}")
+    if progress is None:
+        prog.finish()
+    result["limit"] = limit
+    return result
+
+
+def whole_take_summary(result: dict) -> str:
+    """A plain-text table: per length, group and method, the headline numbers."""
+    rows = [f"{'N':>4} {'group':<11}{'gaps':>6}{'mov':>5} {'method':<13}{'joint cm':>9}{'prog %':>8}"
+            f"{'|d arr|':>8}{'on time':>8}{'back cm':>8}{'back n':>7}{'over cm':>8}"]
+    f = lambda v, s=1.0: f"{s * v:.1f}" if v is not None else "-"  # noqa: E731
+    for n, entry in result["lengths"].items():
+        for g, e in entry["groups"].items():
+            for m in result["methods"]:
+                s = e[m]
+                rows.append(f"{n:>4} {g:<11}{e['gaps']:>6}{e['moving']:>5} {m:<13}{f(s['joint_error_cm']):>9}"
+                            f"{f(s['progress_error'], 100):>8}{f(s['arrival_abs']):>8}{f(s['on_time'], 100):>8}"
+                            f"{f(s['backtrack_cm']):>8}{s['backtracking']:>7}{f(s['overshoot_cm']):>8}")
+    return "\n".join(rows)
+
+
+def main_whole_take(a) -> int:
+    lengths = parse_lengths(a.lengths or ",".join(map(str, gaps.LENGTHS)))
+    chosen = parse_whole_take_methods(a.methods)
+    try:
+        takes = data.load_takes(a.data)
+    except data.DataError as e:
+        raise SystemExit(f"evaluate: {e}")
+    groups = gaps.take_groups(a.data, takes)
+    need_model = any(m not in whole_take.BASELINES for m in chosen)
+    model = load_models(a.model, None, need_model, False, a.threads)["main"]
+    if not a.quiet:
+        print(f"evaluate: whole takes, {len(takes)} takes, lengths {lengths}, methods {chosen}", file=sys.stderr)
+    result = run_whole_take(takes, groups, lengths, model, chosen, a.limit, a.quiet)
+    result["model"] = shown_path(model.session.path) if model is not None else None
+    if a.json:
+        a.json.parent.mkdir(parents=True, exist_ok=True)
+        a.json.write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")
+    print(whole_take_summary(result))
+    print(f"{sum(e['gaps'] for e in result['lengths'].values())} gaps over {len(lengths)} lengths in "
+          f"{result['seconds']} s", file=sys.stderr)
     return 0
 
 

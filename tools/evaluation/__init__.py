@@ -4,5 +4,8 @@ Used by ``tools/evaluate.py`` (one folder of BVH takes -> JSON) and
 ``tools/eval_report.py`` (the validation split -> docs/evaluation.md + plots).
 Modules: ``data`` (takes and test windows), ``methods`` (baselines and model
 rollouts), ``scoring`` (metrics per method), ``normalisation`` (L2P statistics),
-``dump`` (BVH export), ``progress`` (text progress bar), ``plots`` and ``report``.
+``dump`` (BVH export), ``progress`` (text progress bar), ``plots`` and ``report``; the whole-take
+gap evaluation: ``gaps`` (gaps cut from every take, content groups), ``timing`` (root progress,
+arrival, backtrack), ``phase_sources`` (starting phases per model method), ``whole_take`` (the
+run and its summaries) and ``gap_report`` (its markdown section).
 """

@@ -130,6 +130,8 @@ class Windows:
     start: np.ndarray
     labels: tuple[str, ...]
 
+    start_key = START_KEY
+
     def __len__(self) -> int:
         return len(self.take)
 

@@ -2,7 +2,9 @@
 
 Every method maps :class:`~tools.evaluation.data.Windows` (S windows, transition length n)
 to local_rot (S, n, J, 4) and hips_pos (S, n, 3): the frames strictly inside the gap between
-the start key (window frame 9) and the target key (frame 10 + n).
+the start key (window frame 9) and the target key (frame 10 + n). Anything with the same
+``start_key``, ``target``, ``transition``, ``n`` and arrays works too (the whole-take
+:class:`~tools.evaluation.gaps.Gaps`: start key 0, target key n + 1).
 """
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ from model_runtime import baselines
 from model_runtime.skeleton import FPS
 from model_runtime.types import FillOptions, GapRequest
 
-from .data import START_KEY, Windows
+from .data import Windows
 
 CHUNK = 1024
 """Windows per ``Inbetweener.fill`` call (one batched rollout each): on the validation split every
@@ -24,7 +26,8 @@ length fits one call, which was 25 % faster than chunks of 256 (fewer per-step P
 
 def run_baseline(fn, w: Windows) -> tuple[np.ndarray, np.ndarray]:
     """A two-key baseline of model_runtime.baselines applied to every window."""
-    out = [fn(w.local_rot[s, START_KEY], w.hips_pos[s, START_KEY], w.local_rot[s, w.target],
+    k = w.start_key
+    out = [fn(w.local_rot[s, k], w.hips_pos[s, k], w.local_rot[s, w.target],
               w.hips_pos[s, w.target], w.n) for s in range(len(w))]
     if not out:
         return w.local_rot[:, w.transition].copy(), w.hips_pos[:, w.transition].copy()
@@ -59,17 +62,20 @@ class ModelSetting:
         return FillOptions(bidirectional=self.bidirectional, landing=not self.pure)
 
 
-def requests_for(w: Windows, history: bool, foot_ik: bool = True) -> list[GapRequest]:
+def requests_for(w: Windows, history: bool, foot_ik: bool = True, initial_phases=None) -> list[GapRequest]:
     """One GapRequest per window: keys at frames 9 and 10 + n, duration (n + 1) / 30 s;
-    with history, frames 0..8 are the history (the last row 1/30 s before the start key)."""
-    reqs = []
+    with history, frames 0..8 are the history (the last row 1/30 s before the start key).
+    initial_phases: (S, 61, C, 3) starting phases per window (GapRequest.initial_phases), or None."""
+    reqs, k = [], w.start_key
     for s in range(len(w)):
-        hist = {}
+        extra = {}
         if history:
-            hist = {"history_local_rot": w.local_rot[s, :START_KEY], "history_hips_pos": w.hips_pos[s, :START_KEY]}
-        reqs.append(GapRequest(start_local_rot=w.local_rot[s, START_KEY], start_hips_pos=w.hips_pos[s, START_KEY],
+            extra = {"history_local_rot": w.local_rot[s, :k], "history_hips_pos": w.hips_pos[s, :k]}
+        if initial_phases is not None:
+            extra["initial_phases"] = initial_phases[s]
+        reqs.append(GapRequest(start_local_rot=w.local_rot[s, k], start_hips_pos=w.hips_pos[s, k],
                                target_local_rot=w.local_rot[s, w.target], target_hips_pos=w.hips_pos[s, w.target],
-                               duration_s=(w.n + 1) / FPS, foot_ik=foot_ik, **hist))
+                               duration_s=(w.n + 1) / FPS, foot_ik=foot_ik, **extra))
     return reqs
 
 
@@ -90,13 +96,15 @@ def _fill(inbetweener, reqs, options: FillOptions, progress):
     return inbetweener.fill(reqs, FPS, progress=progress)
 
 
-def run_model(inbetweener, w: Windows, setting: ModelSetting, on_frames=None, chunk: int = CHUNK):
+def run_model(inbetweener, w: Windows, setting: ModelSetting, on_frames=None, chunk: int = CHUNK,
+              initial_phases=None):
     """The model's in-betweens of every window, ``chunk`` windows per fill call.
 
-    on_frames(frames_done): called as the rollouts advance (frames = windows x steps done).
+    on_frames(frames_done): called as the rollouts advance (frames = windows x steps done);
+    initial_phases: (S, 61, C, 3) starting phases per window, or None (all zero, the runtime's default).
     """
     options = setting.options()
-    reqs = requests_for(w, setting.history, foot_ik=not setting.pure)
+    reqs = requests_for(w, setting.history, foot_ik=not setting.pure, initial_phases=initial_phases)
     rot, hips, done = [], [], 0
     for c0 in range(0, len(reqs), chunk):
         part = reqs[c0:c0 + chunk]
