@@ -12,7 +12,8 @@ N frames strictly inside the gap; see docs/evaluation.md for the metrics. With h
 (default) the model gets the 9 frames before the start key as history; ``--cold-start``
 gives it only the two keys. Methods: model, model_no_bidir (lambda = 0), model_no_phase
 (when a no-phase model is given or found at runs/moe_nophase/nophase.onnx), interp, bezier,
-and on request model_pure (the raw rollout: no landing correction, no foot IK).
+and on request model_pure (the raw rollout: no landing correction, no foot IK) and oracle_phase
+(the model started on the capture's PAE phases around the start key; needs torch).
 Progress goes to stderr; the JSON goes to --json (and a summary table to stdout):
 
     {"windows": all windows, "takes": T, "mode": "history" | "cold_start", "methods": [...],
@@ -40,7 +41,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from tools.evaluation import data, dump, gaps, methods, scoring, whole_take  # noqa: E402
+from tools.evaluation import data, dump, gaps, methods, phase_sources, scoring, whole_take  # noqa: E402
 from tools.evaluation.normalisation import DEFAULT_PATH as NORM_STATS_PATH, load_norm_stats  # noqa: E402
 from tools.evaluation.progress import Progress  # noqa: E402
 
@@ -51,10 +52,11 @@ MODEL_METHODS = {  # JSON name -> (model key, bi-directional control, pure rollo
     "model_no_bidir": ("main", False, False),
     "model_no_phase": ("no_phase", True, False),
     "model_pure": ("main", True, True),
+    "oracle_phase": ("main", True, False),   # starting phases from phase_sources.PHASE_SOURCES (never ships)
 }
 ALL_METHODS = ("model", "interp", "bezier", "model_no_bidir", "model_no_phase")
-"""The default methods; ``model_pure`` (no landing correction, no foot IK) runs when asked for."""
-KNOWN_METHODS = ALL_METHODS + ("model_pure",)
+"""The default methods; ``model_pure`` (no landing correction, no foot IK) and ``oracle_phase`` run when asked for."""
+KNOWN_METHODS = ALL_METHODS + ("model_pure", "oracle_phase")
 
 
 def shown_path(path) -> str | None:
@@ -114,7 +116,9 @@ def evaluate(takes, lengths, stats, models: dict, history: bool = True, method_n
                 setting = methods.ModelSetting(key, history, bidir, pure)
                 base = done
                 prog.update(done, f"{name}, N={n}", force=True)
-                rot, hips = methods.run_model(models[key], w, setting, lambda f: prog.update(base + f))
+                phases = phase_sources.PHASE_SOURCES.get(name, phase_sources.zero)(w, takes)
+                rot, hips = methods.run_model(models[key], w, setting, lambda f: prog.update(base + f),
+                                              initial_phases=phases)
                 done += len(w) * n
             else:
                 rot, hips = methods.BASELINES[name](w)

@@ -76,3 +76,17 @@ def test_oracle_phase_method_feeds_the_capture_phases_and_changes_the_fill(run_t
     assert moved > 0.005
     for rec in (whole_take.per_gap(g, rot_m, hips_m), whole_take.per_gap(g, rot_o, hips_o)):
         assert np.all(np.isfinite(rec["joint_error_cm"])) and np.all(rec["joint_error_cm"] > 0)
+
+
+def test_window_evaluation_runs_oracle_phase_beside_model(tmp_path):
+    import json
+    from tools import evaluate as ev
+    folder = tmp_path / "takes"
+    folder.mkdir()
+    (folder / "walk.bvh").write_bytes((FIXTURES / "walk.bvh").read_bytes())
+    out = tmp_path / "out.json"
+    assert ev.main(["--data", str(folder), "--lengths", "15", "--methods", "model,oracle_phase", "--json", str(out),
+                    "--quiet"]) == 0
+    res = json.loads(out.read_text())["lengths"]["15"]
+    assert res["windows"] == 3 and res["model"]["L2P"] > 0 and res["oracle_phase"]["L2P"] > 0
+    assert res["model"]["L2P"] != res["oracle_phase"]["L2P"], "the starting phases must reach the model"

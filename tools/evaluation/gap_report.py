@@ -6,8 +6,8 @@ from .whole_take import MOVING_M
 
 LABELS = {"model": "model", "oracle_phase": "oracle phase", "phase_init": "phase init",
           "interp": "interp", "bezier": "bezier"}
-HEAD = ("content", "gaps (moving)", "method", "joint error (cm)", "progress error (% of D)", "|Δ arrival| (frames)",
-        "Δ arrival (frames)", f"on time (≤ {timing.ON_TIME_FRAMES})", "backtrack (cm)",
+HEAD = ("content", "gaps (moving)", "method", "joint error (cm)", "progress error (% of D)",
+        "\\|Δ arrival\\| (frames)", "Δ arrival (frames)", f"on time (≤ {timing.ON_TIME_FRAMES})", "backtrack (cm)",
         f"backtracking (> {100 * timing.BACKTRACK_M:.0f} cm)", "overshoot (cm)")
 
 
@@ -26,17 +26,17 @@ def length_table(entry: dict, methods: list[str]) -> str:
             s = e.get(name)
             if s is None:
                 continue
+            on_time = _f(s["on_time"], 0, 100) + (" %" if s["on_time"] is not None else "")
             cells = [f"**{group}**" if first else "", f"{e['gaps']} ({e['moving']})" if first else "",
                      LABELS.get(name, name), _f(s["joint_error_cm"]), _f(s["progress_error"], 1, 100),
-                     _f(s["arrival_abs"]), _f(s["arrival_mean"], 1, sign=True), _f(s["on_time"], 0, 100) +
-                     (" %" if s["on_time"] is not None else ""), _f(s["backtrack_cm"]), str(s["backtracking"]),
-                     _f(s["overshoot_cm"])]
+                     _f(s["arrival_abs"]), _f(s["arrival_mean"], 1, sign=True), on_time, _f(s["backtrack_cm"]),
+                     str(s["backtracking"]) if e["moving"] else "–", _f(s["overshoot_cm"])]
             lines.append("| " + " | ".join(cells) + " |")
             first = False
         c = e.get("capture")
         if c is not None:
-            lines.append("| | | *capture* | | | | | | " + f"{_f(c['backtrack_cm'])} | {c['backtracking']} | "
-                         f"{_f(c['overshoot_cm'])} |")
+            lines.append("| | | *capture* | | | | | | " + f"{_f(c['backtrack_cm'])} | "
+                         f"{c['backtracking'] if e['moving'] else '–'} | {_f(c['overshoot_cm'])} |")
     return "\n".join(lines)
 
 

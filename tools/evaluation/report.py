@@ -18,6 +18,8 @@ COLUMNS = (  # (header, mode, method)
     ("no-phase cold", "cold_start", "model_no_phase"),
     ("pure", "history", "model_pure"),
     ("pure cold", "cold_start", "model_pure"),
+    ("oracle phase", "history", "oracle_phase"),
+    ("oracle phase cold", "cold_start", "oracle_phase"),
     ("interp", "history", "interp"),
     ("bezier", "history", "bezier"),
 )
