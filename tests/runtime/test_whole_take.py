@@ -74,10 +74,11 @@ def test_summary_counts_backtracking_only_where_the_capture_does_not():
     assert s["progress_error"] == pytest.approx(0.2)                 # moving gaps only
     assert s["arrival_abs"] == pytest.approx(5.0) and s["arrival_mean"] == pytest.approx(-1.0 / 3.0)
     assert s["on_time"] == pytest.approx(2.0 / 3.0)
+    assert s["arrival_abs_max"] == 8 and s["backtrack_max_cm"] == pytest.approx(12.0)   # gap 3 is not moving
     assert s["backtracking"] == 1                                    # gap 1: the capture walks back too
     assert s["overshoot_cm"] == pytest.approx(10.0 / 3.0)
     c = whole_take.capture_summary(rec, moving)
-    assert c["backtracking"] == 1 and c["backtrack_cm"] == pytest.approx(7.0 / 3.0)
+    assert c["backtracking"] == 1 and c["backtrack_cm"] == pytest.approx(7.0 / 3.0) and c["backtrack_max_cm"] == 7.0
 
 
 # ---------------------------------------------------------------- gap cutting

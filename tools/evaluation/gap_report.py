@@ -7,14 +7,18 @@ from .whole_take import MOVING_M
 LABELS = {"model": "model", "oracle_phase": "oracle phase", "phase_init": "phase init",
           "interp": "interp", "bezier": "bezier"}
 HEAD = ("content", "gaps (moving)", "method", "joint error (cm)", "progress error (% of D)",
-        "\\|Δ arrival\\| (frames)", "Δ arrival (frames)", f"on time (≤ {timing.ON_TIME_FRAMES})", "backtrack (cm)",
-        f"backtracking (> {100 * timing.BACKTRACK_M:.0f} cm)", "overshoot (cm)")
+        "\\|Δ arrival\\| mean / max (frames)", "Δ arrival (frames)", f"on time (≤ {timing.ON_TIME_FRAMES})",
+        "backtrack mean / max (cm)", f"backtracking (> {100 * timing.BACKTRACK_M:.0f} cm)", "overshoot (cm)")
 
 
 def _f(v, digits=1, scale=1.0, sign=False) -> str:
     if v is None:
         return "–"
     return f"{scale * v:+.{digits}f}" if sign else f"{scale * v:.{digits}f}"
+
+
+def _pair(mean, top, top_digits=1) -> str:
+    return "–" if mean is None else f"{_f(mean)} / {_f(top, top_digits)}"
 
 
 def length_table(entry: dict, methods: list[str]) -> str:
@@ -29,13 +33,14 @@ def length_table(entry: dict, methods: list[str]) -> str:
             on_time = _f(s["on_time"], 0, 100) + (" %" if s["on_time"] is not None else "")
             cells = [f"**{group}**" if first else "", f"{e['gaps']} ({e['moving']})" if first else "",
                      LABELS.get(name, name), _f(s["joint_error_cm"]), _f(s["progress_error"], 1, 100),
-                     _f(s["arrival_abs"]), _f(s["arrival_mean"], 1, sign=True), on_time, _f(s["backtrack_cm"]),
-                     str(s["backtracking"]) if e["moving"] else "–", _f(s["overshoot_cm"])]
+                     _pair(s["arrival_abs"], s["arrival_abs_max"], 0), _f(s["arrival_mean"], 1, sign=True), on_time,
+                     _pair(s["backtrack_cm"], s["backtrack_max_cm"]), str(s["backtracking"]) if e["moving"] else "–",
+                     _f(s["overshoot_cm"])]
             lines.append("| " + " | ".join(cells) + " |")
             first = False
         c = e.get("capture")
         if c is not None:
-            lines.append("| | | *capture* | | | | | | " + f"{_f(c['backtrack_cm'])} | "
+            lines.append("| | | *capture* | | | | | | " + f"{_pair(c['backtrack_cm'], c['backtrack_max_cm'])} | "
                          f"{c['backtracking'] if e['moving'] else '–'} | {_f(c['overshoot_cm'])} |")
     return "\n".join(lines)
 
@@ -60,9 +65,10 @@ def markdown(whole: dict, info: dict | None = None) -> str:
            f"- Timing, on the *moving* gaps (the root, the Hips on the floor, travels at least {MOVING_M:g} m "
            "between the keys): **progress** is the root's displacement projected on the start → target line; "
            "**progress error** the largest |progress − capture progress| over the gap, as a share of the "
-           "distance D; **arrival** the first frame at 95 % of D, |Δ| and Δ (negative = early) against the "
+           "distance D; **arrival** the first frame at 95 % of D, |Δ| (mean and worst gap) and Δ (mean; "
+           "negative = early) against the "
            f"capture's, *on time* the share within {timing.ON_TIME_FRAMES} frames; **backtrack** the most the "
-           "root comes back toward the start after having been further (mean over gaps), *backtracking* the "
+           "root comes back toward the start after having been further (mean and worst gap), *backtracking* the "
            f"gaps that come back more than {100 * timing.BACKTRACK_M:.0f} cm where the capture does not; "
            "**overshoot** how far past the target the root goes along the line. The *capture* rows give "
            "the capture's own backtrack and overshoot (its backtracking column: gaps where it comes back "

@@ -12,10 +12,12 @@ Result (JSON-ready)::
     {"takes", "methods", "moving_m", "seconds",
      "lengths": {"30": {"gaps": S, "moving": M,
                         "groups": {"all" | group: {"gaps", "moving",
-                                                   "capture": {"backtrack_cm", "backtracking", "overshoot_cm"},
+                                                   "capture": {"backtrack_cm", "backtrack_max_cm", "backtracking",
+                                                               "overshoot_cm"},
                                                    method: {"joint_error_cm", "progress_error", "arrival_abs",
-                                                            "arrival_mean", "on_time", "backtrack_cm",
-                                                            "backtracking", "overshoot_cm"}}},
+                                                            "arrival_abs_max", "arrival_mean", "on_time",
+                                                            "backtrack_cm", "backtrack_max_cm", "backtracking",
+                                                            "overshoot_cm"}}},
                         "per_gap": {"labels", "groups", "distance_m", "arrival_true", method: {...}}}}}
 """
 from __future__ import annotations
@@ -56,21 +58,28 @@ def _mean(v) -> float | None:
     return float(np.mean(v)) if len(v) else None
 
 
+def _max(v) -> float | None:
+    return float(np.max(v)) if len(v) else None
+
+
 def summarise(rec: dict[str, np.ndarray], moving: np.ndarray) -> dict:
     """One method's numbers over a set of gaps (rec: arrays of those gaps; moving: their moving mask)."""
     m = {k: v[moving] for k, v in rec.items()}
     backtracking = (m["backtrack_cm"] > 100 * timing.BACKTRACK_M) & (m["backtrack_true_cm"] <= 100 * timing.BACKTRACK_M)
     return {"joint_error_cm": _mean(rec["joint_error_cm"]), "progress_error": _mean(m["progress_error"]),
-            "arrival_abs": _mean(np.abs(m["arrival_delta"])), "arrival_mean": _mean(m["arrival_delta"]),
+            "arrival_abs": _mean(np.abs(m["arrival_delta"])), "arrival_abs_max": _max(np.abs(m["arrival_delta"])),
+            "arrival_mean": _mean(m["arrival_delta"]),
             "on_time": _mean(np.abs(m["arrival_delta"]) <= timing.ON_TIME_FRAMES),
-            "backtrack_cm": _mean(m["backtrack_cm"]), "backtracking": int(backtracking.sum()),
+            "backtrack_cm": _mean(m["backtrack_cm"]), "backtrack_max_cm": _max(m["backtrack_cm"]),
+            "backtracking": int(backtracking.sum()),
             "overshoot_cm": _mean(m["overshoot_cm"])}
 
 
 def capture_summary(rec: dict[str, np.ndarray], moving: np.ndarray) -> dict:
     """The capture's own backtrack and overshoot on the moving gaps (the reference)."""
     b, o = rec["backtrack_true_cm"][moving], rec["overshoot_true_cm"][moving]
-    return {"backtrack_cm": _mean(b), "backtracking": int((b > 100 * timing.BACKTRACK_M).sum()),
+    return {"backtrack_cm": _mean(b), "backtrack_max_cm": _max(b),
+            "backtracking": int((b > 100 * timing.BACKTRACK_M).sum()),
             "overshoot_cm": _mean(o)}
 
 
@@ -84,8 +93,9 @@ def run_method(name: str, gaps: Gaps, takes, model, on_frames=None) -> tuple[np.
 
 
 def _lists(rec: dict[str, np.ndarray]) -> dict[str, list]:
-    keep = ("joint_error_cm", "progress_error", "arrival_pred", "backtrack_cm", "overshoot_cm")
-    return {k: [round(float(x), 4) for x in rec[k]] for k in keep}
+    keep = ("joint_error_cm", "progress_error", "backtrack_cm", "overshoot_cm")
+    return {"arrival_pred": [int(x) for x in rec["arrival_pred"]], **{k: [round(float(x), 4) for x in rec[k]]
+                                                                      for k in keep}}
 
 
 def evaluate(takes, groups: list[str], lengths, model, method_names=DEFAULT_METHODS, limit: int | None = None,
