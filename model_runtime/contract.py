@@ -2,7 +2,8 @@
 
 A model carries (all strings) ``phasebetween.fingerprint`` = features.fingerprint(),
 ``phasebetween.contract`` = json of features.contract(), ``phasebetween.styles`` (json list)
-and ``phasebetween.info`` (json dict with at least name, licence, fps, max_gap_s, ...).
+and ``phasebetween.info`` (json dict with at least name, licence, fps, max_gap_s, ...); exported models
+also carry ``phasebetween.weights_sha256`` (see :mod:`.integrity`), checked on load.
 Input ``X`` (batch, INPUT.size) float32; outputs ``Y`` (batch, OUTPUT.size), ``G`` (batch, experts).
 """
 from __future__ import annotations

@@ -22,6 +22,7 @@ from .gapsetup import build_setup, validate
 from .ik import apply_foot_ik
 from .kinematics import local_from_world
 from .landing import land
+from .plausibility import check_plausible
 from .resample import resample
 from .rollout import DT, rollout
 from .session import ModelSession
@@ -39,6 +40,8 @@ class Inbetweener:
     def __init__(self, session: ModelSession, options: FillOptions | None = None):
         self.session = session
         self.styles: tuple[str, ...] = tuple(session.styles)
+        if not session.weights_verified:  # no weights hash to check: probe its outputs instead
+            check_plausible(session.run, self.styles, f"model {session.path.name}")
         self.info: dict = dict(session.info)
         self.max_gap_s: float = float(self.info.get("max_gap_s", 10.0))
         self.options = options or FillOptions()
@@ -46,7 +49,8 @@ class Inbetweener:
     @classmethod
     def load(cls, path: str | os.PathLike | None = None, threads: int = 2,
              options: FillOptions | None = None) -> "Inbetweener":
-        """Load and check a model (None = the shipped model). Raises ModelError / RuntimeUnavailableError."""
+        """Load and check a model (None = the shipped model): its contract, then its weights hash, or for a
+        model without one a plausibility probe. Raises ModelError / RuntimeUnavailableError."""
         return cls(ModelSession(path, threads=threads), options)
 
     def fill(self, requests: list[GapRequest], fps: float, progress=None,

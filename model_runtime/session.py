@@ -11,7 +11,7 @@ import pathlib
 
 import numpy as np
 
-from . import contract, features
+from . import contract, features, integrity
 from .errors import ModelError, RuntimeUnavailableError
 
 _HERE = pathlib.Path(__file__).resolve().parent
@@ -49,7 +49,8 @@ class ModelSession:
     """An onnxruntime session over a checked PhaseBetween model.
 
     run(X (B, INPUT.size) float32) -> Y (B, OUTPUT.size) float32.
-    Attributes: path, styles (tuple), info (dict), contract (dict), n_experts.
+    Attributes: path, styles (tuple), info (dict), contract (dict), n_experts, weights_verified (bool: the
+    file carries a weights hash and its weights match it; a file whose weights do not match is refused).
     """
 
     def __init__(self, path: str | os.PathLike | None = None, threads: int = 2):
@@ -79,7 +80,23 @@ class ModelSession:
         self.styles: tuple[str, ...] = checked["styles"]
         self.info: dict = checked["info"]
         self.contract: dict = checked["contract"]
+        self.weights_verified = self._check_weights(meta.get(integrity.KEY_WEIGHTS_SHA256))
         self._check_io()
+
+    def _check_weights(self, expected: str | None) -> bool:
+        """Compare the file's weights with the hash it carries; False when it carries none."""
+        if expected is None:
+            return False
+        try:
+            actual = integrity.weights_sha256(self.path.read_bytes())
+        except (OSError, integrity.WireFormatError) as e:
+            raise ModelError(f"model {self.path.name}: its weights cannot be read ({e}); the file is damaged. "
+                             "Reinstall the extension or re-export the model.") from None
+        if actual != expected:
+            raise ModelError(f"model {self.path.name} is damaged: its weights do not match the hash it was exported "
+                             f"with (sha256 {actual[:12]}... instead of {expected[:12]}...). Reinstall the extension "
+                             "(it ships the model) or export the model again.")
+        return True
 
     def _check_io(self):
         ins = {i.name: i for i in self._sess.get_inputs()}

@@ -6,10 +6,11 @@
 
 The graph takes raw features ``X`` (batch, INPUT.size) and returns raw outputs
 ``Y`` (batch, OUTPUT.size) and gate weights ``G`` (batch, experts).  Metadata:
-fingerprint, contract (skeleton + layouts + fps + styles), styles, and an info
+fingerprint, contract (skeleton + layouts + fps + styles), styles, an info
 JSON with the name, licence, training data, training config and validation
-metrics.  Refuses to write a model whose onnxruntime outputs differ from torch
-by 1e-4 or more on normalised outputs of a batch of real samples.
+metrics, and the sha256 of the weights (model_runtime.integrity).  Refuses to
+write a model whose onnxruntime outputs differ from torch by 1e-4 or more on
+normalised outputs of a batch of real samples.
 """
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ import numpy as np
 import torch
 
 from model_runtime import features as FT
+from model_runtime import integrity
 from training.common import REPO, RUNS
 from training.moe import MoE, MoEConfig, n_parameters
 
@@ -96,6 +98,7 @@ def export(run: str, out: pathlib.Path, metrics: dict | None = None, check_batch
         p.key, p.value = k, v
     m.producer_name = "phasebetween-training"
     onnx.save(m, str(tmp))
+    tmp.write_bytes(integrity.stamped(tmp.read_bytes()))  # the weights hash, checked on every load
     # parity on a batch of real (or random) inputs
     X = check_batch if check_batch is not None else (
         model.x_mean.numpy() + model.x_std.numpy() * np.random.default_rng(0).standard_normal((64, FT.INPUT.size)))
