@@ -5,7 +5,7 @@
     python tools/bake.py -- shot.blend --object Rig --output out.blend                      # same, positional
     blender -c phasebetween shot.blend --object Rig --output out.blend [options]           # extension installed
 
-Without ``--frames`` every gap between consecutive keys of the action is filled.
+Without ``--frames`` every gap of the action is filled (see gap_rules); the output path is checked first.
 Exit status 0 on success, 1 on a refusal or error (message on stderr), 2 on bad arguments.
 """
 from __future__ import annotations
@@ -17,7 +17,7 @@ import sys
 
 import bpy
 
-from . import pipeline
+from . import cli_checks, pipeline
 from .runtime_bridge import PhaseBetweenError
 
 
@@ -36,7 +36,7 @@ def build_parser(prog: str) -> argparse.ArgumentParser:
     p.add_argument("blend", nargs="?", help="the .blend to open (same as --input)")
     p.add_argument("--input", help="the .blend to open (needed with the bpy module; the blender binary opens its own)")
     p.add_argument("--object", required=True, help="name of the armature object")
-    p.add_argument("--frames", type=_frame_range, help="only the gaps between keys within START-END (scene frames)")
+    p.add_argument("--frames", type=_frame_range, help="only the gaps lying within START-END (scene frames; default: every gap)")
     p.add_argument("--style", help="AUTO or a style id of the model (default: the object's setting or AUTO)")
     p.add_argument("--tau", type=float, help="path blend 0..1 (default: the object's setting or 0.5)")
     p.add_argument("--path", help="name of a curve object the root should follow")
@@ -72,6 +72,7 @@ def _open(blend: str | None) -> None:
 def run(argv: list[str], prog: str = "bake") -> int:
     args = build_parser(prog).parse_args(argv)
     try:
+        cli_checks.check_output(args.output)
         _open(args.input or args.blend)
         obj = bpy.data.objects.get(args.object)
         if obj is None:

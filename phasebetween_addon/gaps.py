@@ -3,18 +3,21 @@
 Key selection is Blender's per-key ``select_control_point`` flag, shared by the
 Dope Sheet and the Graph Editor. Only keys on the bones the model drives count:
 keys on other bones (fingers, twist bones, props) never split or bound a gap.
+Keys of type GENERATED (the ones PhaseBetween writes) never bound a gap either:
+they lie inside one and are replaced when it is filled again.
 """
 from __future__ import annotations
 
+import bpy
 import numpy as np
 
+from . import gap_rules
 from .armature_io import bone_data_path
-from .runtime_bridge import InputError
 
-FRAME_EPS = 1e-3
-"""Key frames closer than this are the same frame."""
-MIN_GAP_FRAMES = 2.0
-"""A gap needs at least one frame strictly inside it."""
+FRAME_EPS = gap_rules.FRAME_EPS
+MIN_GAP_FRAMES = gap_rules.MIN_GAP_FRAMES
+GENERATED = bpy.types.Keyframe.bl_rna.properties["type"].enum_items["GENERATED"].value
+"""Keyframe type of the keys PhaseBetween writes; every other type is a key the user set."""
 
 
 def channelbag_of(obj):
@@ -38,8 +41,8 @@ def bone_fcurves(channelbag, bones=None) -> list:
     return [fc for fc in channelbag.fcurves if fc.data_path.startswith(prefixes)]
 
 
-def key_frames(fcurves, selected_only: bool = False) -> np.ndarray:
-    """Sorted distinct key frames (K,) of the curves; only selected keys if asked."""
+def key_frames(fcurves, selected_only: bool = False, user_only: bool = False) -> np.ndarray:
+    """Sorted distinct key frames (K,) of the curves; only selected keys, only the user's keys if asked."""
     found = []
     for fc in fcurves:
         n = len(fc.keyframe_points)
@@ -47,12 +50,14 @@ def key_frames(fcurves, selected_only: bool = False) -> np.ndarray:
             continue
         co = np.empty(2 * n, np.float32)
         fc.keyframe_points.foreach_get("co", co)
-        x = co[0::2].astype(np.float64)
+        keep = np.ones(n, bool)
         if selected_only:
-            sel = np.empty(n, bool)
-            fc.keyframe_points.foreach_get("select_control_point", sel)
-            x = x[sel]
-        found.append(x)
+            fc.keyframe_points.foreach_get("select_control_point", keep)
+        if user_only:
+            kinds = np.empty(n, np.int32)
+            fc.keyframe_points.foreach_get("type", kinds)
+            keep &= kinds != GENERATED
+        found.append(co[0::2].astype(np.float64)[keep])
     if not found:
         return np.empty(0)
     return unique_frames(np.concatenate(found))
@@ -66,50 +71,10 @@ def unique_frames(frames: np.ndarray) -> np.ndarray:
     return frames[keep]
 
 
-def _pairs(frames) -> list[tuple[float, float]]:
-    return [(float(a), float(b)) for a, b in zip(frames[:-1], frames[1:])]
-
-
 def find_gaps(fcurves, current_frame: float, frame_range: tuple[float, float] | None = None):
-    """The gaps [(start, end), ...] to fill, in scene frames.
+    """The gaps [(start, end), ...] to fill, in scene frames (see gap_rules.choose_gaps).
 
-    frame_range given: every pair of consecutive keys within it (batch baking).
-    Otherwise: consecutive selected keys; with no key selected, the keys just
-    before (or at) and after the current frame. Raises InputError when there is nothing to fill.
+    Raises InputError when there is nothing to fill.
     """
-    keys = key_frames(fcurves)
-    if len(keys) < 2:
-        raise InputError(f"The action has {len(keys)} keyframe(s) on the bones the model drives: key at least "
-                         "two poses of the body first.")
-    if frame_range is not None:
-        lo, hi = frame_range
-        inside = keys[(keys >= lo - FRAME_EPS) & (keys <= hi + FRAME_EPS)]
-        if len(inside) < 2:
-            raise InputError(f"Frames {lo:g}-{hi:g} hold {len(inside)} keyframe(s): the range must contain at least two keys.")
-        gaps = _pairs(inside)
-    else:
-        selected = key_frames(fcurves, selected_only=True)
-        if len(selected) >= 2:
-            gaps = _pairs(selected)
-        elif len(selected) == 1:
-            raise InputError(
-                f"Only the keys at frame {selected[0]:g} are selected: select the keys at both ends of the gap "
-                "(or deselect all keys to fill the gap around the current frame)."
-            )
-        else:
-            before = keys[keys <= current_frame + FRAME_EPS]
-            after = keys[keys > current_frame + FRAME_EPS]
-            if len(before) == 0 or len(after) == 0:
-                raise InputError(
-                    f"Frame {current_frame:g} is not between two keyframes (keys span {keys[0]:g}-{keys[-1]:g}): "
-                    "move the playhead into a gap or select the keys at both ends."
-                )
-            gaps = [(float(before[-1]), float(after[0]))]
-    short = [(a, b) for a, b in gaps if b - a < MIN_GAP_FRAMES - FRAME_EPS]
-    if short:
-        a, b = short[0]
-        raise InputError(
-            f"The keys at frames {a:g} and {b:g} are less than {MIN_GAP_FRAMES:g} frames apart, so there is no frame "
-            "to fill between them: select keys further apart."
-        )
-    return gaps
+    return gap_rules.choose_gaps(key_frames(fcurves, user_only=True), key_frames(fcurves, selected_only=True),
+                                 current_frame, frame_range)

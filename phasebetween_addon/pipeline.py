@@ -12,7 +12,8 @@ from typing import Callable
 
 import numpy as np
 
-from . import armature_io, fcurve_io, gaps, path_sampling, rig_io, rotation_channels, safety_checks
+from . import (armature_io, fcurve_io, gaps, muted_curves, path_sampling, rig_io, rotation_channels, safety_checks,
+               whole_frames)
 from .runtime_bridge import GapRequest, InputError, load_inbetweener, runtime_module, skeleton
 
 path_fit = runtime_module("path")
@@ -179,7 +180,8 @@ def _channel_updates(fcurves, rig, channels, gap_list, solved):
     return updates
 
 
-def _write(channelbag, fcurves, rig, updates) -> int:
+def _write(channelbag, fcurves, rig, updates, muted=frozenset()) -> int:
+    updates = [u for u in updates if (armature_io.bone_data_path(rig.names[u[0]], u[1]), u[2]) not in muted]
     for bone, prop, index, per_gap in updates:
         name = rig.names[bone]
         path = armature_io.bone_data_path(name, prop)
@@ -195,10 +197,10 @@ def inbetween(obj, scene, settings: InbetweenSettings, progress: Callable[[int, 
     rig = armature_io.describe_rig(obj)
     retargeter = armature_io.retargeter_for(obj, rig)
     mapped = [rig.names[b] for b in retargeter.mapped_bones]
-    bone_curves = gaps.bone_fcurves(channelbag, mapped)     # keys on unmapped bones never split a gap
+    bone_curves = muted_curves.unmuted(gaps.bone_fcurves(channelbag, mapped))  # unmapped bones never split a gap
     gap_list = gaps.find_gaps(bone_curves, scene.frame_current + scene.frame_subframe, settings.frame_range)
     rotation_channels.refuse_axis_angle(mapped, [rig.rotation_modes[b] for b in retargeter.mapped_bones])
-    fcurves = armature_io.fcurve_table(channelbag)
+    fcurves, muted = muted_curves.split(armature_io.fcurve_table(channelbag))
     channels = _written_channels(rig, retargeter)
     _check_locked(fcurves, rig, channels)
     path_world = None
@@ -215,11 +217,11 @@ def inbetween(obj, scene, settings: InbetweenSettings, progress: Callable[[int, 
     _check_model_limits(model, gap_list, fps, settings.style)
     first_key = float(gaps.key_frames(bone_curves)[0])
     requests = _requests(fcurves, rig, retargeter, gap_list, fps, settings, path_world, first_key)
-    results = model.fill(requests, fps, progress=progress)
+    results = whole_frames.on_whole_frames(model.fill(requests, fps, progress=progress), requests, gap_list, fps)
     solved = _solve_channels(fcurves, rig, retargeter, results, gap_list, fps)
     updates = _channel_updates(fcurves, rig, channels, gap_list, solved)
     warnings = _warnings(fcurves, rig, channels, retargeter) + safety_checks.override_warnings(obj, mapped)
-    warnings += safety_checks.nla_time_warnings(obj)
-    n_curves = _write(channelbag, fcurves, rig, updates)
+    warnings += safety_checks.nla_time_warnings(obj) + muted_curves.warnings(muted, rig, channels)
+    n_curves = _write(channelbag, fcurves, rig, updates, muted)
     n_frames = sum(len(f) for f, _r, _l in solved)
     return InbetweenSummary(tuple(gap_list), n_frames, n_curves, warnings)

@@ -57,7 +57,7 @@ def test_positional_blend_frames_and_options(shot, tiny_model, tmp_path):
 @pytest.mark.parametrize("args,message", [
     (["--object", "Nobody"], "No object named 'Nobody'"),
     (["--style", "nonsense"], "does not know style 'nonsense'"),
-    (["--frames", "50-60"], "hold 0 keyframe"),
+    (["--frames", "50-60"], "Frames 50-60 contain no whole gap to fill: the gap(s) 41-81 reach past it"),
 ])
 def test_failures_exit_non_zero_with_the_message(shot, tiny_model, tmp_path, args, message):
     blend, name = shot
@@ -90,3 +90,63 @@ def test_cli_command_handler(shot, tiny_model, tmp_path):
     assert bake_cli.command([str(blend), "--object", name, "--model", tiny_model, "--output", str(out)]) == 0
     assert hips_keys(out, name) == [float(f) for f in range(1, 82)]
     assert bake_cli.command(["--bogus"]) == 2
+
+
+@pytest.fixture()
+def dense_shot(addon, tmp_path):
+    """Motion capture keyed on every frame 1..120 with the keys strictly inside 40-100 cleared."""
+    ob = h.import_bvh("walk.bvh")
+    h.keep_keys(ob, [f for f in range(1, 121) if not 40 < f < 100])
+    path = tmp_path / "dense.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    return path, ob.name
+
+
+def generated_frames(blend, name) -> list[float]:
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    fc = h.channelbag(bpy.data.objects[name]).fcurves.find('pose.bones["Hips"].location', index=1)
+    return [kp.co[0] for kp in fc.keyframe_points if kp.type == "GENERATED"]
+
+
+@pytest.mark.parametrize("frames", [None, "30-110", "40-100"])
+def test_dense_shot_with_one_cleared_gap(dense_shot, tiny_model, tmp_path, frames):
+    blend, name = dense_shot
+    out = tmp_path / "baked.blend"
+    proc = bake(blend, "--object", name, "--model", tiny_model, "--output", out,
+                *(["--frames", frames] if frames else []))
+    assert proc.returncode == 0, proc.stderr
+    assert "In-betweened 1 gap(s) (40-100)" in proc.stdout
+    assert generated_frames(out, name) == [float(f) for f in range(41, 100)]
+    assert hips_keys(out, name) == [float(f) for f in range(1, 121)]
+
+
+def test_rebaking_a_baked_file(dense_shot, tiny_model, tmp_path):
+    blend, name = dense_shot
+    once, twice = tmp_path / "once.blend", tmp_path / "twice.blend"
+    assert bake(blend, "--object", name, "--model", tiny_model, "--output", once).returncode == 0
+    proc = bake(once, "--object", name, "--model", tiny_model, "--output", twice)
+    assert proc.returncode == 0, proc.stderr
+    assert "In-betweened 1 gap(s) (40-100)" in proc.stdout
+    assert generated_frames(twice, name) == [float(f) for f in range(41, 100)]
+    assert hips_keys(twice, name) == [float(f) for f in range(1, 121)]
+
+
+def test_a_range_through_dense_keys_without_a_whole_gap(dense_shot, tiny_model, tmp_path):
+    blend, name = dense_shot
+    proc = bake(blend, "--object", name, "--model", tiny_model, "--output", tmp_path / "x.blend", "--frames", "50-110")
+    assert proc.returncode == 1
+    assert "Frames 50-110 contain no whole gap to fill: the gap(s) 40-100 reach past it: widen the range" in proc.stderr
+    assert not (tmp_path / "x.blend").exists()
+
+
+@pytest.mark.parametrize("where", ["file", "folder"])
+def test_unwritable_output_fails_before_any_work(tmp_path, where):
+    """Checked first: before the (missing) input file is opened and the (missing) model is loaded."""
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    out = blocker / "baked.blend" if where == "file" else tmp_path
+    proc = bake("--input", tmp_path / "missing.blend", "--object", "walk", "--model", tmp_path / "missing.onnx",
+                "--output", out)
+    assert proc.returncode == 1
+    assert ("is a file, not a folder" if where == "file" else "is a folder: give a file name") in proc.stderr
+    assert "missing" not in proc.stderr.replace(str(tmp_path), "")

@@ -60,11 +60,39 @@ def test_one_selected_key_only(rig, tiny_model):
     refuses(rig, "Only the keys at frame 41 are selected", model_path=tiny_model)
 
 
-def test_gap_shorter_than_two_frames(addon, tiny_model):
+def test_selected_keys_closer_than_two_frames(addon, tiny_model):
     ob = h.import_bvh("walk.bvh")
     h.keep_keys(ob, (1, 41, 42, 100))
-    h.select_keys(ob, (1, 41, 42))
-    refuses(ob, "41 and 42 are less than 2 frames apart", model_path=tiny_model)
+    h.select_keys(ob, (41, 42))
+    refuses(ob, r"The selected keys \(frames 41-42\) hold no gap: .*less than 2 frames apart.*gaps: 1-41, 42-100",
+            model_path=tiny_model)
+
+
+def test_playhead_between_close_keys(addon, tiny_model):
+    ob = h.import_bvh("walk.bvh")  # motion capture: a key on every frame
+    h.keep_keys(ob, [f for f in range(1, 121) if not 40 < f < 100])
+    h.select_keys(ob, ())
+    bpy.context.scene.frame_set(20)
+    refuses(ob, "Frame 20 lies between your keys at frames 20 and 21, less than 2 frames apart.*gaps: 40-100",
+            model_path=tiny_model)
+
+
+def test_no_gap_at_all(addon, tiny_model):
+    ob = h.import_bvh("walk.bvh")
+    h.select_keys(ob, range(1, 121))
+    refuses(ob, r"The selected keys \(frames 1-120\) hold no gap.*the action has none", model_path=tiny_model)
+
+
+@pytest.mark.parametrize("keep_hash,message", [(True, "is damaged: its weights do not match the hash"),
+                                               (False, "gives implausible results on a standing pose")])
+def test_bit_flipped_model(rig, tmp_path, keep_hash, message):
+    from phasebetween_addon import runtime_bridge
+    from tests.model_damage import bit_flipped_copy
+
+    shipped = runtime_bridge.runtime_module("session").default_model_path()
+    bad = bit_flipped_copy(shipped, tmp_path / "flipped.onnx", n_bytes=4000, keep_hash=keep_hash)
+    runtime_bridge.forget_model()
+    refuses(rig, message, model_path=str(bad))
 
 
 def test_current_frame_outside_the_keys(rig, tiny_model):

@@ -262,6 +262,7 @@ def test_export_metadata_is_the_contract(exported):
 def test_runtime_session_accepts_the_export(exported, banks):
     s = ModelSession(exported, threads=1)
     assert s.n_experts == 2 and s.styles == STYLES
+    assert s.weights_verified  # the export carries the hash of its weights
     X = banks[1].sample(np.random.default_rng(4), 8)[0]
     y, g = s.run_with_gating(X)
     assert y.shape == (8, FT.OUTPUT.size) and np.isfinite(y).all()
