@@ -41,6 +41,8 @@ def build_parser(prog: str) -> argparse.ArgumentParser:
     p.add_argument("--tau", type=float, help="path blend 0..1 (default: the object's setting or 0.5)")
     p.add_argument("--path", help="name of a curve object the root should follow")
     p.add_argument("--no-foot-ik", action="store_true", help="turn off the foot IK pass")
+    p.add_argument("--sparse", action="store_true",
+                   help="few Bezier keys per channel within the tolerances (default: the object's setting)")
     p.add_argument("--model", help="ONNX model file (default: the shipped model)")
     p.add_argument("--threads", type=int, default=2, help="onnxruntime threads (default 2)")
     p.add_argument("--output", required=True, help="where to save the result (.blend)")
@@ -53,8 +55,14 @@ def _settings(obj, args) -> pipeline.InbetweenSettings:
     tau = args.tau if args.tau is not None else (float(props.tau) if props is not None else 0.5)
     path = args.path or (props.path.name if props is not None and props.path else None)
     foot_ik = (not args.no_foot_ik) and (bool(props.foot_ik) if props is not None else True)
+    sparse = {}
+    if props is not None:
+        sparse = dict(key_mode=props.key_mode, rotation_tolerance_deg=float(props.rotation_tolerance),
+                      location_tolerance_m=float(props.location_tolerance))
+    if args.sparse:
+        sparse["key_mode"] = "SPARSE"
     return pipeline.InbetweenSettings(
-        style=style, tau=tau, path_object=path, foot_ik=foot_ik, model_path=args.model, threads=args.threads,
+        style=style, tau=tau, path_object=path, foot_ik=foot_ik, model_path=args.model, threads=args.threads, **sparse,
         frame_range=args.frames or (float("-inf"), float("inf")),
     )
 

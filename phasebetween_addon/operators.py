@@ -22,6 +22,8 @@ def settings_for(obj, context, model_path: str = "") -> pipeline.InbetweenSettin
         tau=float(props.tau),
         path_object=props.path.name if props.path else None,
         foot_ik=bool(props.foot_ik),
+        key_mode=props.key_mode, rotation_tolerance_deg=float(props.rotation_tolerance),
+        location_tolerance_m=float(props.location_tolerance),
         model_path=model or None,
         threads=threads,
     )

@@ -49,6 +49,11 @@ class PHASEBETWEEN_PT_main(bpy.types.Panel):
             col.prop(props, "tau", slider=True)
             col.prop(props, "path")
             col.prop(props, "foot_ik")
+            col.prop(props, "key_mode")
+            if props.key_mode == "SPARSE":
+                sub = col.column(align=True)
+                sub.prop(props, "rotation_tolerance", text="Rotation (°)")
+                sub.prop(props, "location_tolerance", text="Hips")
             col.separator()
             col.operator("phasebetween.inbetween", icon="IPO_BEZIER")
         _draw_model(layout, context)

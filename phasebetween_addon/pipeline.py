@@ -13,7 +13,7 @@ from typing import Callable
 import numpy as np
 
 from . import (armature_io, fcurve_io, gaps, muted_curves, path_sampling, rig_io, rotation_channels, safety_checks,
-               whole_frames)
+               sparse_keys, whole_frames)
 from .runtime_bridge import GapRequest, InputError, load_inbetweener, runtime_module, skeleton
 
 path_fit = runtime_module("path")
@@ -34,6 +34,9 @@ class InbetweenSettings:
     model_path: str | None = None        # None = the shipped model
     threads: int = 2
     frame_range: tuple[float, float] | None = None  # (lo, hi): every gap between keys in it; None: the selection
+    key_mode: str = "EVERY_FRAME"        # or "SPARSE": few Bezier keys within the tolerances below
+    rotation_tolerance_deg: float = sparse_keys.ROTATION_TOLERANCE_DEG
+    location_tolerance_m: float = sparse_keys.LOCATION_TOLERANCE_M
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,10 +45,15 @@ class InbetweenSummary:
     n_frames: int       # generated frames, all gaps
     n_curves: int       # F-curves written
     warnings: tuple[str, ...]
+    n_sparse_keys: int | None = None   # SPARSE: keys written inside the gaps, all curves (dense: n_frames * n_curves)
 
     def message(self) -> str:
         spans = ", ".join(f"{a:g}-{b:g}" for a, b in self.gaps)
-        return f"In-betweened {len(self.gaps)} gap(s) ({spans}): {self.n_frames} frames on {self.n_curves} F-curves"
+        text = f"In-betweened {len(self.gaps)} gap(s) ({spans}): {self.n_frames} frames on {self.n_curves} F-curves"
+        if self.n_sparse_keys is not None:
+            dense = max(self.n_frames * self.n_curves, 1)
+            text += f", {self.n_sparse_keys} sparse keys ({100.0 * self.n_sparse_keys / dense:.0f} % of one per frame)"
+        return text
 
 
 def scene_fps(scene) -> float:
@@ -222,6 +230,15 @@ def inbetween(obj, scene, settings: InbetweenSettings, progress: Callable[[int, 
     updates = _channel_updates(fcurves, rig, channels, gap_list, solved)
     warnings = _warnings(fcurves, rig, channels, retargeter) + safety_checks.override_warnings(obj, mapped)
     warnings += safety_checks.nla_time_warnings(obj) + muted_curves.warnings(muted, rig, channels)
-    n_curves = _write(channelbag, fcurves, rig, updates, muted)
+    n_sparse = None
+    if settings.key_mode == "SPARSE":
+        n_curves, n_sparse = sparse_keys.write(channelbag, fcurves, rig, updates, muted, sparse_keys.Tolerance(
+            settings.rotation_tolerance_deg, settings.location_tolerance_m, 1.0 / _world_scale(obj)))
+    else:
+        n_curves = _write(channelbag, fcurves, rig, updates, muted)
     n_frames = sum(len(f) for f, _r, _l in solved)
-    return InbetweenSummary(tuple(gap_list), n_frames, n_curves, warnings)
+    return InbetweenSummary(tuple(gap_list), n_frames, n_curves, warnings, n_sparse)
+
+
+def _world_scale(obj) -> float:
+    return float(np.cbrt(abs(np.linalg.det(np.array(obj.matrix_world)[:3, :3])))) or 1.0

@@ -1,4 +1,4 @@
-"""Per-armature settings, ``Object.phasebetween``: style, tau, path curve, foot IK."""
+"""Per-armature settings, ``Object.phasebetween``: style, tau, path curve, foot IK, key mode."""
 from __future__ import annotations
 
 import zlib
@@ -63,4 +63,18 @@ class PHASEBETWEEN_PG_settings(bpy.types.PropertyGroup):
     )
     foot_ik: bpy.props.BoolProperty(
         name="Foot IK", description="Keep planted feet in place (leg IK from predicted contacts)", default=True,
+    )
+    key_mode: bpy.props.EnumProperty(
+        name="Keys", description="How the generated motion is keyed",
+        items=[("EVERY_FRAME", "Every Frame", "One key per frame on every written channel"),
+               ("SPARSE", "Sparse", "Few Bezier keys per channel, within the tolerances, easier to edit")],
+        default="EVERY_FRAME",
+    )
+    rotation_tolerance: bpy.props.FloatProperty(
+        name="Rotation Tolerance", description="Sparse keys: largest rotation error of a joint at any frame (degrees)",
+        min=0.01, max=10.0, default=0.5, precision=2,
+    )
+    location_tolerance: bpy.props.FloatProperty(
+        name="Hips Tolerance", description="Sparse keys: largest error of the hips location at any frame",
+        subtype="DISTANCE", unit="LENGTH", min=0.0001, max=0.1, default=0.002, precision=4,
     )

@@ -150,3 +150,13 @@ def test_unwritable_output_fails_before_any_work(tmp_path, where):
     assert proc.returncode == 1
     assert ("is a file, not a folder" if where == "file" else "is a folder: give a file name") in proc.stderr
     assert "missing" not in proc.stderr.replace(str(tmp_path), "")
+
+
+def test_sparse_keys_from_the_command_line(dense_shot, tiny_model, tmp_path):
+    blend, name = dense_shot
+    out = tmp_path / "sparse.blend"
+    proc = bake(blend, "--object", name, "--model", tiny_model, "--output", out, "--sparse")
+    assert proc.returncode == 0, proc.stderr
+    assert "sparse keys" in proc.stdout
+    inside = generated_frames(out, name)
+    assert 0 < len(inside) < 59 and all(40 < f < 100 and f == int(f) for f in inside)

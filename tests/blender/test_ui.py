@@ -38,6 +38,9 @@ def test_settings_property_group(rig, model):
     props = rig.bl_rna.properties["phasebetween"].fixed_type.properties
     assert {p: props[p].type for p in ("style", "tau", "path", "foot_ik")} == {
         "style": "ENUM", "tau": "FLOAT", "path": "POINTER", "foot_ik": "BOOLEAN"}
+    assert props["key_mode"].default == "EVERY_FRAME" and set(props["key_mode"].enum_items.keys()) == {
+        "EVERY_FRAME", "SPARSE"}
+    assert (props["rotation_tolerance"].default, props["location_tolerance"].default) == pytest.approx((0.5, 0.002))
     assert (props["tau"].hard_min, props["tau"].hard_max) == (0.0, 1.0)
     assert props["foot_ik"].default is True
     s = rig.phasebetween
@@ -72,7 +75,11 @@ def test_panel_draws_settings_model_and_button(rig, model, tiny_model, monkeypat
     assert (panel.bl_space_type, panel.bl_region_type, panel.bl_category) == ("VIEW_3D", "UI", "PhaseBetween")
     panel.draw(types.SimpleNamespace(layout=Recorder(log)), bpy.context)
     props = [a[1] for n, a, kw in log if n == "prop"]
-    assert props == ["style", "tau", "path", "foot_ik"]
+    assert props == ["style", "tau", "path", "foot_ik", "key_mode"]
+    rig.phasebetween.key_mode = "SPARSE"  # the sparse keys' tolerances are shown with it
+    sparse_log = []
+    panel.draw(types.SimpleNamespace(layout=Recorder(sparse_log)), bpy.context)
+    assert [a[1] for n, a, kw in sparse_log if n == "prop"] == props + ["rotation_tolerance", "location_tolerance"]
     for n, a, kw in log:
         if n == "prop":
             assert a[1] in a[0].bl_rna.properties
