@@ -51,29 +51,22 @@ def _bernstein(t: np.ndarray) -> np.ndarray:
     return np.stack([u ** 3, 3 * u * u * t, 3 * u * t * t, t ** 3], -1)
 
 
-def _fit_segment(t, v, y0, y1, linear):
-    """Inner handle values (c1, c2) of one channel's segment; t (M,) in (0, 1), v (M,) dense values."""
-    l1, l2 = y0 + (y1 - y0) / 3.0, y0 + 2.0 * (y1 - y0) / 3.0
-    if linear or len(t) == 0:
-        return l1, l2
-    B = _bernstein(t)
-    rhs = v - (B[:, 0] * y0 + B[:, 1] * l1 + B[:, 2] * l2 + B[:, 3] * y1)
-    d, *_ = np.linalg.lstsq(B[:, 1:3], rhs, rcond=None)   # minimum-norm deviation from the straight line
-    return l1 + d[0], l2 + d[1]
-
-
 def _segment(g: _Gap, x0, y0, x1, y1, first: bool):
-    """One segment's fitted handle values (2, C), the dense frames' mask inside it (N,) and its values there."""
+    """One segment's fitted inner handle values (2, C), the dense frames' mask inside it (N,) and its values there.
+
+    The handles are the straight line's (thirds) plus the minimum-norm least-squares deviation that fits the
+    dense values; a segment after a non-Bezier start key stays the straight line.
+    """
     inside = (g.frames > x0 + 1e-6) & (g.frames < x1 - 1e-6)
     t = (g.frames[inside] - x0) / (x1 - x0)
     B = _bernstein(t)
-    C = g.values.shape[1]
-    handles = np.zeros((2, C))
-    curve = np.zeros((len(t), C))
-    for c in range(C):
-        handles[:, c] = _fit_segment(t, g.values[inside, c], y0[c], y1[c], first and bool(g.start_linear[c]))
-        curve[:, c] = B @ np.array([y0[c], handles[0, c], handles[1, c], y1[c]])
-    return handles, inside, curve
+    line = np.stack([y0 + (y1 - y0) / 3.0, y0 + 2.0 * (y1 - y0) / 3.0])       # (2, C)
+    straight = B[:, :1] * y0 + B[:, 1:3] @ line + B[:, 3:] * y1                # (M, C)
+    handles = line.copy()
+    if len(t):
+        d, *_ = np.linalg.lstsq(B[:, 1:3], g.values[inside] - straight, rcond=None)
+        handles += np.where(first & g.start_linear, 0.0, d)
+    return handles, inside, straight + B[:, 1:3] @ (handles - line)
 
 
 def _knots(g: _Gap, chosen):
@@ -120,14 +113,22 @@ def frame_errors(dense: np.ndarray, keyed: np.ndarray, prop: str, mode: str, tol
 
 
 def choose(g: _Gap, prop: str, mode: str, tol: Tolerance, pruned: bool = True) -> None:
-    """Add keys at the worst frame until the numpy model of the curve is within tolerance, then prune."""
+    """Add keys at the worst frame until the numpy model of the curve is within tolerance, then prune.
+
+    A new key changes only the segment it splits: those two segments are refitted.
+    """
+    err = frame_errors(g.values, fit(g)[3], prop, mode, tol)
     while len(g.chosen) < len(g.frames):
-        err = frame_errors(g.values, fit(g)[3], prop, mode, tol)
         err[sorted(g.chosen)] = 0.0
         worst = int(np.argmax(err))
         if err[worst] <= 1.0:
             break
         g.chosen.add(worst)
+        _i, kx, ky = _knots(g, g.chosen)
+        k = int(np.flatnonzero(kx == g.frames[worst])[0])
+        for s in (k - 1, k):
+            _h, inside, curve = _segment(g, kx[s], ky[s], kx[s + 1], ky[s + 1], s == 0)
+            err[inside] = frame_errors(g.values[inside], curve, prop, mode, tol)
     if pruned:
         prune(g, prop, mode, tol)
 
