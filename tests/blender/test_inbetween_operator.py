@@ -236,6 +236,9 @@ def test_euler_keys_a_full_turn_apart_unwind_over_the_gap(addon, model, tiny_mod
 
 
 def test_one_undo_step_restores_the_action(rig, model, tiny_model):
+    # Operators called from Python in background mode push no undo step, so the steps are pushed below by hand;
+    # what makes Blender push one around a click is the UNDO flag it registered for the operator.
+    assert "UNDO" in bpy.ops.phasebetween.inbetween.bl_options
     name = rig.name
     h.select_keys(rig, GAP)
     selected = h.snapshot(rig)

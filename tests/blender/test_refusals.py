@@ -130,7 +130,8 @@ def test_missing_model(rig, tmp_path):
 def test_corrupt_model(rig, tmp_path):
     bad = tmp_path / "corrupt.onnx"
     bad.write_bytes(b"this is not an onnx file" * 100)
-    refuses(rig, "(?i)model", model_path=str(bad))
+    refuses(rig, r"corrupt\.onnx is not a loadable ONNX model \(corrupt, truncated or not ONNX\)"
+                 r".*Reinstall the extension", model_path=str(bad))
 
 
 def test_onnxruntime_that_cannot_be_imported(rig, tiny_model, monkeypatch):
