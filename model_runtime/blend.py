@@ -1,4 +1,6 @@
-"""Per-step blending rules of the runtime loop (spec §4.1, §5.3): lambda, contacts, smoothing.
+"""Per-step blending rules of the runtime loop: lambda, contacts, smoothing.
+
+Rules: docs/features.md §Bi-directional blend lambda, §Contacts, §Pose decoding and smoothing.
 
 All functions are elementwise / batched numpy; shapes in the docstrings.
 """
@@ -10,7 +12,7 @@ from .kinematics import slerp_dir
 
 
 def bidirectional_lambda(elapsed, total, schedule: str = "quadratic", enabled: bool = True) -> np.ndarray:
-    """Goal-space weight lambda(x), x = clamp(elapsed / total, 0, 1) (spec §5.3 (4), §11 #3).
+    """Goal-space weight lambda(x), x = clamp(elapsed / total, 0, 1) (docs/features.md §Bi-directional blend lambda).
 
     "quadratic": x^2 (the reference code); "smoothstep": 2x^2 for x < 1/2, else 1 - 2(1-x)^2.
     enabled=False: 0 everywhere (no bi-directional control). Shapes broadcast.
@@ -28,7 +30,7 @@ def bidirectional_lambda(elapsed, total, schedule: str = "quadratic", enabled: b
 def skewed_smoothstep(x, power: float = 3.0, threshold: float = 0.5) -> np.ndarray:
     """Smooth step through (threshold, threshold): t (x/t)^p below t, 1 - (1-t)((1-x)/(1-t))^p above; x in [0, 1].
 
-    With t = 1/2: 1/2 (2x)^p and 1 - 1/2 (2 - 2x)^p (spec §4.1).
+    With t = 1/2: 1/2 (2x)^p and 1 - 1/2 (2 - 2x)^p (docs/features.md §Contacts).
     """
     x = np.asarray(x, np.float64)
     lo = threshold * (np.clip(x, 0.0, threshold) / threshold) ** power
@@ -37,7 +39,7 @@ def skewed_smoothstep(x, power: float = 3.0, threshold: float = 0.5) -> np.ndarr
 
 
 def smooth_contacts(raw, power: float = 3.0, threshold: float = 0.5) -> np.ndarray:
-    """Predicted contacts (..., 5): clamp to [0, 1], then the skewed smooth step (spec §4.1)."""
+    """Predicted contacts (..., 5): clamp to [0, 1], then the skewed smooth step (docs/features.md §Contacts)."""
     return skewed_smoothstep(np.clip(np.asarray(raw, np.float64), 0.0, 1.0), power, threshold)
 
 
@@ -47,7 +49,10 @@ def lerp(a, b, t):
 
 
 def smooth_position(prev_pos, vel, predicted, weight: float = 0.5, dt: float = 1.0 / 30.0):
-    """Velocity-integration smoothing (spec §5.3 (3)): lerp(prev + v dt, predicted, weight). (..., 3)."""
+    """Velocity-integration smoothing: lerp(prev + v dt, predicted, weight). (..., 3).
+
+    docs/features.md §Pose decoding and smoothing.
+    """
     return lerp(prev_pos + vel * dt, predicted, weight)
 
 

@@ -1,8 +1,9 @@
 """THE feature layouts of the in-betweener and the functions that fill and read them.
 
-Adapted from the PhaseBetweener reference layout (spec §3-4) with the changes
-of DESIGN.md §3: the target block has no velocities, style is one vector per
-sample, and the trajectory window is centred on frame i+1.
+Adapted from the layout of Starke et al. 2023 (§4.2) and its reference code
+with the changes of docs/features.md §Adaptations to hand-made keys: the target
+block has no velocities, style is one vector per sample, and the trajectory
+window is centred on frame i+1.
 
 Frames (all yaw-only, on the ground; local +Z is forward):
   E = R_i   the character root at the frame being fed (i)

@@ -1,4 +1,4 @@
-"""Validate a :class:`GapRequest` and build the initial state of its gap (spec §5.1, DESIGN §5).
+"""Validate a :class:`GapRequest` and build the initial state of its gap (docs/features.md §Gap setup).
 
 Cold start (no history): the past is the held start pose: past roots = the start root
 held still, zero velocities, past contacts from the start pose (height rule with zero

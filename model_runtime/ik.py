@@ -1,4 +1,4 @@
-"""Foot IK from the predicted contacts (spec §6.2, DESIGN §5): analytic two-bone leg IK + foot locking.
+"""Foot IK from the predicted contacts (docs/features.md §Foot IK): analytic two-bone leg IK + foot locking.
 
 Post-pass over a generated 30 Hz motion. A foot whose smoothed contact is above the
 threshold is locked where it planted (its ankle's world position); when the contact

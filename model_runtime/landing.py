@@ -1,4 +1,4 @@
-"""Landing: make the generated motion meet both keys without a pop (DESIGN §5).
+"""Landing: make the generated motion meet both keys without a pop (docs/features.md §Landing).
 
 The generated frames x_1..x_K (times t_n, strictly inside (0, T)) sit between the start
 key x_0 (t = 0) and the target key x_T (t = T). The *end residual* is the target key

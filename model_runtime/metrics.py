@@ -86,7 +86,7 @@ class Canonical:
 
 def canonicalize_window(local_rot: np.ndarray, hips_pos: np.ndarray, pivot: int = 9,
                         like: Canonical | None = None) -> Canonical:
-    """LaFAN1 window canonicalisation (spec 10.1).
+    """LaFAN1 window canonicalisation (the LaFAN1 benchmark rule; docs/evaluation.md §How it is measured).
 
     local_rot (..., F, J, 4), hips_pos (..., F, 3). Removes quaternion sign flips over time,
     subtracts the window-mean hips XZ, then rotates about Y (around the origin) so that the
@@ -271,7 +271,7 @@ def _toe_steps(world_pos, fps, height, vy_max, ground, joints):
 
 def foot_skate(world_pos: np.ndarray, fps: float = FPS, height: float = 0.015, vy_max: float = 1.0,
                ground: str | float = "min", joints=TOE_JOINTS) -> float:
-    """Foot skate in cm/frame (spec 10.3), world_pos (F, J, 3) metres.
+    """Foot skate in cm/frame (Starke et al. 2023, §5.1), world_pos (F, J, 3) metres.
 
     Mean over the F - 1 frame steps and both toe joints of ||dp_xz|| * 1[h < height and
     |v_y| < vy_max], dp = p_t - p_{t-1}, v_y = (y_t - y_{t-1}) * fps, h = y_t - ground.
@@ -305,7 +305,7 @@ def foot_skate_calibration(sequences: Iterable[np.ndarray], heights=(0.005, 0.01
 
 # ---------------------------------------------------------------- angular joint updates
 def angular_joint_updates(local_rot: np.ndarray, fps: float = FPS, root_rot: np.ndarray | None = None) -> float:
-    """Mean angular joint update in deg/s (spec 10.2), local_rot (F, J, 4).
+    """Mean angular joint update in deg/s (docs/evaluation.md §How it is measured), local_rot (F, J, 4).
 
     AJU(t) = fps * mean_j angle(q_j(t-1), q_j(t)) for t = 1..F-1 (the first frame is skipped),
     with parent-local rotations, except the Hips, taken relative to the character root frame
@@ -328,7 +328,8 @@ class EndPoseError(NamedTuple):
 
 
 def end_pose_error(pred_local_rot, pred_hips, gt_local_rot, gt_hips) -> EndPoseError:
-    """Target accuracy (spec 10.4): (..., J, 4) and (..., 3) poses, mean over joints and leading dims."""
+    """Target accuracy (Starke et al. 2023, Tables 2 and 4): (..., J, 4) and (..., 3) poses, mean over joints
+    and leading dims."""
     pp, pr = _fk(np.asarray(pred_local_rot, dtype=np.float64), np.asarray(pred_hips, dtype=np.float64))
     gp, gr = _fk(np.asarray(gt_local_rot, dtype=np.float64), np.asarray(gt_hips, dtype=np.float64))
     pos = 100.0 * np.mean(np.linalg.norm(pp - gp, axis=-1))

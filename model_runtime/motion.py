@@ -19,7 +19,7 @@ import numpy as np
 from . import quat
 from .skeleton import FACING_JOINTS, HIPS, SKELETON
 
-CONTACT_HEIGHT = 0.15   # m, sphere radius against the ground (spec §6.1)
+CONTACT_HEIGHT = 0.15   # m, sphere radius against the ground (docs/features.md §Contacts)
 CONTACT_SPEED = 1.0     # m/s
 FACING_WINDOW = 30      # frames each side (±1 s at 30 Hz)
 
@@ -73,7 +73,10 @@ def velocity(x: np.ndarray, fps: float) -> np.ndarray:
 
 
 def raw_facing(world_pos: np.ndarray) -> np.ndarray:
-    """(F, J, 3) -> (F, 3) horizontal unit forward from hip and shoulder across-vectors (spec §1.3)."""
+    """(F, J, 3) -> (F, 3) horizontal unit forward from hip and shoulder across-vectors.
+
+    docs/features.md §Character root and facing.
+    """
     def across(pair):
         l, r = pair
         v = world_pos[:, l] - world_pos[:, r]
@@ -95,7 +98,10 @@ def _reflect_index(idx: np.ndarray, n: int) -> np.ndarray:
 
 
 def smooth_facing(facing: np.ndarray, fps: float = 30.0, window: int = FACING_WINDOW) -> np.ndarray:
-    """Adaptive Gaussian smoothing of a forward direction (F, 3) (spec §1.3): faster turns are smoothed less."""
+    """Adaptive Gaussian smoothing of a forward direction (F, 3): faster turns are smoothed less.
+
+    docs/features.md §Character root and facing.
+    """
     F = len(facing)
     offs = np.arange(-window, window + 1)
     idx = _reflect_index(np.arange(F)[:, None] + offs[None, :], F)

@@ -1,4 +1,4 @@
-"""Phase manifold buffer rules (spec §5.4 update, §5.7 interpolation).
+"""Phase manifold buffer rules (docs/features.md §Phase update, §Buffer interpolation).
 
 A phase channel is stored as a unit vector u = (sin 2 pi phi, cos 2 pi phi), an
 amplitude A and a frequency F (Hz); phi is in cycles. The gating input is A * u.
@@ -30,7 +30,9 @@ def advance(u, shift_cycles) -> np.ndarray:
 
 
 def update(u, pred, dt: float = 1.0 / 30.0, stability: float = 0.5):
-    """DeepPhase update (spec §5.4) for stored vectors u (..., 2) and predictions pred (..., 4) = (x, y, a, f).
+    """DeepPhase update for stored vectors u (..., 2) and predictions pred (..., 4) = (x, y, a, f).
+
+    docs/features.md §Phase update.
 
     u_adv = u advanced by |f| dt cycles; u_new = slerp(u_adv, normalize(x, y), stability) (phase-value form:
     phi_new = phi_adv + stability * wrap(phi_pred - phi_adv), wrap to (-1/2, 1/2]). A zero (x, y) keeps u_adv.
@@ -46,7 +48,8 @@ def update(u, pred, dt: float = 1.0 / 30.0, stability: float = 0.5):
 
 
 def interpolate(u_prev, u_next, A_prev, A_next, F_prev, F_next, w):
-    """Samples between two keys (spec §5.7): rotate u_prev forward by w * Delta, Delta = (phi_next - phi_prev) mod 1;
+    """Samples between two keys (docs/features.md §Buffer interpolation):
+    rotate u_prev forward by w * Delta, Delta = (phi_next - phi_prev) mod 1;
     lerp A and F. u_* (..., 2), A_*/F_* (...), w broadcast over (...). Returns u, A, F."""
     delta = np.mod(phase_value(u_next) - phase_value(u_prev), 1.0)
     return advance(u_prev, w * delta), A_prev + (A_next - A_prev) * w, F_prev + (F_next - F_prev) * w

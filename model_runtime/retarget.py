@@ -1,4 +1,4 @@
-"""Retargeting between a user's armature and the canonical skeleton (DESIGN §6).
+"""Retargeting between a user's armature and the canonical skeleton (docs/architecture.md §Retargeting).
 
 Public API (numpy only; the bpy side that fills these is ``phasebetween_addon/rig_io.py``)::
 

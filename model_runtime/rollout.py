@@ -1,11 +1,11 @@
-"""The batched autoregressive loop at 30 Hz (spec §5.2): all gaps through one network run per step.
+"""The batched autoregressive loop at 30 Hz: all gaps through one network run per step.
 
 A :class:`GapSetup` is the prepared initial state of one gap (see :mod:`.gapsetup`).
 :func:`rollout` stacks them, sorted by length so the gaps still running are always a
 prefix of the batch, and steps until the longest is done. Output per gap: world
 rotation matrices, Hips positions, smoothed contacts and roots of frames 1..K.
 
-Per step, in the order of spec §5.2: shift the root buffer, blend the path in with tau,
+Per step, in the order of docs/features.md §Runtime loop: shift the root buffer, blend the path in with tau,
 encode, run, shift the past contacts/phases, lambda, decode + blend root, future keys and
 pose (ego / goal in world space), contacts, phases, buffer interpolation. The pose is made
 self-consistent: joint rotations are the blended predicted ones (look rotations of the
@@ -73,7 +73,8 @@ def rollout(run, setups: list[GapSetup], options: FillOptions = FillOptions(), p
             interpolate_phase: bool = False) -> list[RolloutResult]:
     """Run every gap to its end. run: X (B, INPUT.size) float32 -> Y (B, OUTPUT.size).
 
-    interpolate_phase: also refill the phase samples between the future keys (spec §5.7). They are never read:
+    interpolate_phase: also refill the phase samples between the future keys
+    (docs/features.md §Buffer interpolation). They are never read:
     the network sees only the 13 keys and only the pivot shifts into the past, so the default skips them.
     """
     if not setups:
@@ -134,7 +135,7 @@ def rollout(run, setups: list[GapSetup], options: FillOptions = FillOptions(), p
             lam = blend.bidirectional_lambda((n + 1) * DT, T[:m], options.lambda_schedule, options.bidirectional)
             l1, l2, l3 = lam[:, None], lam[:, None, None], lam[:, None, None, None]
 
-            # root (spec §5.3 (1)): ego in E, goal in G, blended in world space
+            # root (docs/features.md §Bi-directional blend lambda): ego in E, goal in G, blended in world space
             ego, goal = decode_root(Y, root_pos[:m], M_e, goal_pos[:m], M_g)
             e_f, g_f = horizontal_unit(ego[:, 1], root_fwd[:m]), horizontal_unit(goal[:, 1], goal_fwd[:m])
             n_pos, n_fwd, n_vel = blend.blend_root((ego[:, 0], e_f, ego[:, 2]), (goal[:, 0], g_f, goal[:, 2]), lam)
@@ -166,7 +167,7 @@ def rollout(run, setups: list[GapSetup], options: FillOptions = FillOptions(), p
             vel[:m] = v
             root_pos[:m], root_fwd[:m] = n_pos, n_fwd
 
-            # contacts (§4.1) and phases (§5.4, §5.7)
+            # contacts and phases (docs/features.md §Contacts, §Phase update)
             c = blend.smooth_contacts(Y[:, CONTACTS_OUT], options.contact_power)
             cbuf[:m, -1] = c
             pred = Y[:, PHASE_OUT].reshape(m, PAST_KEYS, PHASE_CHANNELS, 4)

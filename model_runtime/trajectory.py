@@ -1,4 +1,6 @@
-"""The root trajectory buffer (spec §5.1, §5.5, §5.7) and the desired root motion of a gap.
+"""The root trajectory buffer and the desired root motion of a gap.
+
+Rules: docs/features.md §Trajectory buffer, §Path blend tau, §Buffer interpolation.
 
 A buffer holds 61 per-frame samples of (position, unit forward, velocity), packed
 as ``(B, 61, 9)``; sample s is frame ``i + (s - PIVOT)`` (after the per-step
@@ -40,7 +42,9 @@ def blend_toward(buf: np.ndarray, desired: np.ndarray, weight: np.ndarray, start
 
 
 def correct_keys(buf: np.ndarray, keys: tuple, correction: float) -> None:
-    """Future keys k = 1..6 (s = PIVOT + 5k) <- Interp(buf, predicted key, correction) (spec §5.3 (2)).
+    """Future keys k = 1..6 (s = PIVOT + 5k) <- Interp(buf, predicted key, correction).
+
+    docs/features.md §Trajectory buffer.
 
     keys = (pos, unit fwd, vel), each (B, 6, 3).
     """
@@ -58,7 +62,8 @@ _W = (np.arange(KEY_STEP) / KEY_STEP)[None, None, :, None]                    # 
 
 
 def interpolate_between_keys(buf: np.ndarray) -> None:
-    """Samples strictly between the keys PIVOT..60 from their two keys (spec §5.7), in place:
+    """Samples strictly between the keys PIVOT..60 from their two keys, in place
+    (docs/features.md §Buffer interpolation):
     w = (s mod 5) / 5; positions and velocities lerp, forwards lerp + renormalise (keys are kept)."""
     B = buf.shape[0]
     keys = buf[:, PIVOT::KEY_STEP]                                             # (B, 7, 9)

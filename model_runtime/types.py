@@ -37,7 +37,8 @@ class GapResult:
 
 @dataclasses.dataclass(frozen=True)
 class FillOptions:
-    """Knobs of the runtime loop (spec §5-6). The defaults are the reference behaviour except the Hips smoothing
+    """Knobs of the runtime loop (docs/features.md §Runtime loop). The defaults are the reference behaviour
+    except the Hips smoothing
     weight: the Hips lean more on their integrated velocity (0.25 instead of 0.5), which keeps standing motion
     as steady as the real one and lowers L2P and foot skate on the validation split (docs/evaluation.md)."""
 

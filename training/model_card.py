@@ -51,7 +51,8 @@ def write_card(model: pathlib.Path) -> pathlib.Path:
         "## What it is",
         "",
         "A phase-manifold mixture-of-experts in-betweener after Starke et al., \"Motion In-Betweening with "
-        "Phase Manifolds\" (SCA 2023), with the adapted features of DESIGN.md §3 (target pose without "
+        "Phase Manifolds\" (SCA 2023), with the adapted features of docs/features.md §Adaptations to hand-made keys "
+        "(target pose without "
         "velocities, one style vector with Auto, cold-start training samples). It predicts the next frame "
         "at 30 Hz from the current pose, the target key, a root trajectory and phase features, and runs "
         "autoregressively inside the add-on through onnxruntime.",

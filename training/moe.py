@@ -1,4 +1,6 @@
-"""Mixture-of-experts in-betweener (spec §7): gating on the phase block, three expert-blended layers.
+"""Mixture-of-experts in-betweener: gating on the phase block, three expert-blended layers.
+
+The network: docs/network.md §Mixture of experts.
 
 Each blended layer is computed as one GEMM, ``x @ W_all`` with ``W_all`` of shape
 ``[in, experts * out]``, then mixed with the gate weights: the output-blend form,

@@ -1,4 +1,4 @@
-"""Periodic Autoencoder (DeepPhase, spec §9) and its input features.
+"""Periodic Autoencoder (DeepPhase; docs/network.md §Periodic autoencoder) and its input features.
 
 Input per frame: root-space joint velocities over a 2 s window,
 ``(3J channels, T = 61 frames)`` at 30 Hz, low-passed at 3.25 Hz.

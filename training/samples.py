@@ -1,4 +1,4 @@
-"""Training samples (X, Y) of the in-betweener, drawn from prepared takes (spec §8, DESIGN §3).
+"""Training samples (X, Y) of the in-betweener, drawn from prepared takes (docs/network.md §Training samples).
 
 A :class:`SampleBank` holds every take (standard and mirrored) as flat arrays
 and draws random samples: a frame i, an integer target offset k in 1..60

@@ -81,7 +81,10 @@ def chunks(bank, scfg, seed, epoch, n_samples):
 
 
 def lr_wd(args, progress: float, n_samples: int):
-    """Cosine schedule; decoupled weight decay normalised as in the reference (spec §7.4)."""
+    """Cosine schedule; decoupled weight decay normalised as in the reference.
+
+    docs/network.md §Optimiser and schedule.
+    """
     eta = 0.5 * (1 + math.cos(math.pi * min(progress, 1.0)))
     lr = 1e-7 + (args.lr - 1e-7) * eta
     wd = args.wd * eta * math.sqrt(args.batch / (n_samples * args.epochs))

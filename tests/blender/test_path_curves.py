@@ -1,4 +1,6 @@
-"""A path curve picked in the panel steers the root during the gap (DESIGN §7; rule in model_runtime/path.py).
+"""A path curve picked in the panel steers the root during the gap.
+
+Rules: docs/features.md §Path blend tau and model_runtime/path.py.
 
 The curve object (Bezier or NURBS, itself moved/rotated/scaled) is sampled in world space by arc length,
 laid on the floor and bent so it runs from the first key's root to the second key's (hips projected on the

@@ -226,7 +226,7 @@ def test_curve_world_points(registered):
     bpy.context.view_layer.update()
     p = rig_io.curve_world_points(ob)
     assert np.allclose(p[0], (1, 2, 3)) and np.allclose(p[-1], (-5, 2, 3), atol=1e-6)
-    assert path_length(p) == pytest.approx(14.17363, abs=1e-3)      # the exact cubic length (blender-notes §7)
+    assert path_length(p) == pytest.approx(14.17363, abs=1e-3)      # the exact cubic length
     even = resample_path(p, 50)
     s = np.linalg.norm(np.diff(even, axis=0), axis=-1)
     assert s.std() / s.mean() < 0.01

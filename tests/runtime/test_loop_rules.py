@@ -1,4 +1,7 @@
-"""The per-step rules of the runtime loop on hand-made inputs (spec §4.1, §5.3-5.5, §5.7)."""
+"""The per-step rules of the runtime loop on hand-made inputs.
+
+Rules: docs/features.md §Contacts, §Bi-directional blend lambda, §Phase update, §Buffer interpolation.
+"""
 from __future__ import annotations
 
 import numpy as np
@@ -9,7 +12,7 @@ from model_runtime import trajectory as tr
 from model_runtime.types import FillOptions
 
 
-# ---------------------------------------------------------------- bi-directional lambda (§5.3 (4), §11 #3)
+# ---------------------------------------- bi-directional lambda (docs/features.md §Bi-directional blend lambda)
 def test_lambda_quadratic_is_the_squared_clamped_progress():
     e = np.array([-0.1, 0.0, 0.25, 0.5, 1.0, 1.5])
     np.testing.assert_allclose(blend.bidirectional_lambda(e, 1.0), [0.0, 0.0, 0.0625, 0.25, 1.0, 1.0])
@@ -34,7 +37,7 @@ def test_lambda_unknown_schedule_is_refused():
         FillOptions(lambda_schedule="cubic")
 
 
-# ---------------------------------------------------------------- contacts (§4.1)
+# ---------------------------------------------------------------- contacts (docs/features.md §Contacts)
 def test_contact_smoothing_clamps_then_skewed_smoothstep_power_3():
     raw = np.array([-0.3, 0.0, 0.25, 0.5, 0.75, 1.0, 1.4])
     want = [0.0, 0.0, 0.5 * 0.5 ** 3, 0.5, 1 - 0.5 * 0.5 ** 3, 1.0, 1.0]
@@ -49,7 +52,7 @@ def test_contact_power_is_a_parameter():
     np.testing.assert_allclose(blend.smooth_contacts(0.25, power=2.0), 0.5 * 0.5 ** 2)
 
 
-# ---------------------------------------------------------------- position smoothing (§5.3 (3))
+# ------------------------------------------------ position smoothing (docs/features.md §Pose decoding and smoothing)
 def test_position_smoothing_is_half_way_between_integrated_and_predicted():
     prev, v, pred = np.array([1.0, 0.0, 0.0]), np.array([3.0, 0.0, 0.0]), np.array([2.0, 1.0, 0.0])
     np.testing.assert_allclose(blend.smooth_position(prev, v, pred, 0.5, 1 / 30), [1.55, 0.5, 0.0])
@@ -65,7 +68,7 @@ def test_root_blend_lerps_positions_and_slerps_facing():
     np.testing.assert_allclose(v, [[0.5, 0, 0.5]])
 
 
-# ---------------------------------------------------------------- phase update (§5.4, A.3)
+# ---------------------------------------------------------------- phase update (docs/features.md §Phase update)
 def circular_error(phi, want):
     """Distance in cycles on the unit circle."""
     d = np.mod(np.asarray(phi) - np.asarray(want), 1.0)
@@ -108,7 +111,7 @@ def test_phase_update_is_batched():
     assert np.all(circular_error(phase.phase_value(un), [[0.15, 0.65], [0.35, 0.0]]) < 1e-9)
 
 
-# ---------------------------------------------------------------- buffer interpolation (§5.7)
+# ------------------------------------------------ buffer interpolation (docs/features.md §Buffer interpolation)
 def test_phase_interpolation_rotates_forward_and_lerps_amplitude():
     u, A, F = phase.interpolate(phase.phase_vector(0.9), phase.phase_vector(0.1), 1.0, 2.0, 0.5, 1.5, 0.4)
     assert phase.phase_value(u) == pytest.approx(0.98, abs=1e-9)      # delta = 0.2 forward, not -0.8

@@ -1,4 +1,4 @@
-"""Round trip (spec A.3): a network that answers with the ground-truth outputs (features.encode_output of the
+"""Round trip: a network that answers with the ground-truth outputs (features.encode_output of the
 real take) makes the runtime reproduce the real motion, for any lambda schedule: the runtime's decoding,
 blending, smoothing and FK feedback agree with the training targets' definition."""
 from __future__ import annotations

@@ -190,7 +190,8 @@ def test_root_is_blended_toward_the_goal_prediction_with_lambda(tiny, walk_takes
 
 
 def test_phase_samples_between_future_keys_never_reach_the_network(tiny, walk_takes, key_request):
-    """Why the loop may skip refilling them (spec §5.7): with and without, every input and output is the same."""
+    """Why the loop may skip refilling them (docs/features.md §Buffer interpolation): with and without, every
+    input and output is the same."""
     req = key_request(walk_takes[0], 40, 45)
     runs = []
     for flag in (False, True):

@@ -1,6 +1,6 @@
 """Takes on the training skeleton and the LaFAN1-style test windows cut from them.
 
-A window for transition length ``N`` holds ``N + 20`` frames of a take (spec 10.1):
+A window for transition length ``N`` holds ``N + 20`` frames of a take (the LaFAN1 benchmark rule):
 frames ``0..9`` are the context (``9`` is the start key), ``10..9+N`` the transition
 (what a method generates: the frames strictly inside the gap), ``10+N`` the target key,
 and the rest the future context. Windows start every ``STRIDE = 40`` frames, at

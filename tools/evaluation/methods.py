@@ -51,7 +51,7 @@ BASELINES = {"interp": interp, "bezier": bezier}
 class ModelSetting:
     """One model configuration: which model file (key into the loaded models), history or cold start,
     bi-directional control on (the reference) or off (lambda = 0, the ablation), and "pure" (the raw
-    network rollout: no landing correction on the keys, no foot IK; spec 11 row 16) or the full runtime."""
+    network rollout: no landing correction on the keys, no foot IK) or the full runtime."""
 
     model: str
     history: bool

@@ -2,7 +2,7 @@
 
     python tools/evaluation/normalisation.py [--out PATH]    # (re)compute from the training takes
 
-The statistics (LaFAN1 rule, spec 10.1: per-coordinate mean and std of the canonical global
+The statistics (LaFAN1 rule: per-coordinate mean and std of the canonical global
 joint positions over windows of 50 frames, stride 20) come from every take of the training
 data that is NOT listed in ``training/validation_split.txt``. The data folder comes from
 ``training.data_access.dataset_root()`` (no torch is imported).

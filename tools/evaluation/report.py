@@ -175,7 +175,7 @@ def markdown(results: dict, images: dict[str, str], info: dict, summary: str) ->
         "python tools/evaluation/normalisation.py          # recompute the L2P statistics (training split)",
         "```",
         "",
-        "- **Windows** (LaFAN1 rule, spec §10.1): for each transition length N a window of N + 20 frames "
+        "- **Windows** (LaFAN1 benchmark rule): for each transition length N a window of N + 20 frames "
         "starts every 40 frames of a take while it fits (`s + N + 20 < F`). Frames 0–9 are the context "
         "(frame 9 is the start key), frames 10…9+N are generated, frame 10+N is the target key.",
         "- **With history** the runtime gets frames 0–8 as `history_*` (the gap is N + 1 frames, "
@@ -184,7 +184,7 @@ def markdown(results: dict, images: dict[str, str], info: dict, summary: str) ->
         "runtime's defaults (landing on the keys, foot IK on, no path, style AUTO).",
         "- **Methods**: the model; `no-bidir`, the same model with bi-directional control off (λ = 0); "
         "`no-phase`, a model trained without the phase gating input; `pure` (where present), the raw "
-        "network rollout without the runtime's landing correction and foot IK (spec §11 row 16); "
+        "network rollout without the runtime's landing correction and foot IK; "
         "`interp`, lerp of the Hips and "
         "slerp of every joint (LaFAN1's baseline); `bezier`, what Blender shows between two default keys "
         "(auto-clamped Bezier, every quaternion channel eased on its own).",
@@ -194,7 +194,8 @@ def markdown(results: dict, images: dict[str, str], info: dict, summary: str) ->
         "- **Foot skate** (cm/frame): mean horizontal toe motion while the toe is below 1.5 cm and moves "
         "vertically slower than 1 m/s, over frames 9…10+N. The floor is the lowest ground-truth toe "
         "height of the take, the same for every method. Lower is better; the ground truth is the reference.",
-        "- **AJU** (deg/s): angular joint updates (spec §10.2) over the same frames; closer to the ground "
+        "- **AJU** (deg/s): angular joint updates (Starke et al. 2023, Tables 1 and 3) over the same frames; "
+        "closer to the ground "
         "truth is better (too low = too little motion detail). Any monotone two-key interpolation gives "
         "the same value, so interp and bezier tie.",
         "- **End error**: mean joint position (cm) and rotation (deg) error of the last generated frame, "

@@ -1,14 +1,14 @@
 """Metrics of one method on all windows of one transition length, and of whole ground-truth takes.
 
 Per method (keys of the evaluation JSON):
-  L2P, L2Q, NPSS   LaFAN1 definitions (spec 10.1) over the transition frames 10..9+n, with the
+  L2P, L2Q, NPSS   LaFAN1 definitions over the transition frames 10..9+n, with the
                    windows canonicalised on frame 9 and L2P normalised by the training statistics.
-  foot_skate       cm/frame (spec 10.3, toe joints, h < 1.5 cm and |v_y| < 1 m/s) over the frames
+  foot_skate       cm/frame (Starke et al. 2023, §5.1; toe joints, h < 1.5 cm and |v_y| < 1 m/s) over the frames
                    9..10+n (the generated frames and the steps into and out of the keys), with the
                    ground at the take's lowest ground-truth toe height, the same floor for every method.
-  aju              angular joint updates, deg/s (spec 10.2), over the same frames.
-  end_pos_cm, end_rot_deg   target accuracy (spec 10.4): mean joint position / rotation error of the
-                   last generated frame (9+n, 1/30 s before the target key) against the ground truth.
+  aju              angular joint updates, deg/s (Starke et al. 2023, Tables 1 and 3), over the same frames.
+  end_pos_cm, end_rot_deg   target accuracy (Starke et al. 2023, Tables 2 and 4): mean joint position / rotation
+                   error of the last generated frame (9+n, 1/30 s before the target key) against the ground truth.
 """
 from __future__ import annotations
 
