@@ -12,8 +12,8 @@ from typing import Callable
 
 import numpy as np
 
-from . import (armature_io, fcurve_io, gaps, muted_curves, path_sampling, rig_io, rotation_channels, safety_checks,
-               sparse_keys, whole_frames)
+from . import (armature_io, control_rig, control_rig_fill, fcurve_io, gaps, muted_curves, path_sampling, rig_io,
+               rotation_channels, safety_checks, sparse_keys, whole_frames)
 from .runtime_bridge import GapRequest, InputError, load_inbetweener, runtime_module, skeleton
 
 path_fit = runtime_module("path")
@@ -202,6 +202,8 @@ def inbetween(obj, scene, settings: InbetweenSettings, progress: Callable[[int, 
               depsgraph=None) -> InbetweenSummary:
     """Fill the gaps of ``obj``'s action (see gaps.find_gaps) with the model's motion."""
     channelbag = _check_armature(obj)
+    if control_rig.uses_control_path(obj, rig_io.load_rig_map(obj) or rig_io.detect_rig_map(obj)):
+        return control_rig_fill.inbetween(obj, scene, settings, channelbag, progress, depsgraph)
     rig = armature_io.describe_rig(obj)
     retargeter = armature_io.retargeter_for(obj, rig)
     mapped = [rig.names[b] for b in retargeter.mapped_bones]

@@ -1,0 +1,184 @@
+"""In-betweening a generated Rigify rig through its controls (bundled rigify add-on, human meta-rig).
+
+The rig is generated once per module and saved; each test opens the file.  The animator keys torso, IK feet
+and IK hands at two frames, 2 m apart; PhaseBetween reads the key poses from the deform bones as Blender
+evaluates them, and writes the generated motion onto the controls.  With the trained model: the feet step,
+the hips travel, nothing sinks into the floor, the keys and one undo are exact, and the deform bones land
+on the generated pose.
+"""
+from __future__ import annotations
+
+import bpy
+import numpy as np
+import pytest
+
+from tests.blender import addon_helpers as h
+from tests.blender import rig_builders as rb
+from tests.blender import rigify_rig as rr
+
+LIFT = 0.05            # m: each deform foot lifts at least this much during the gap
+MID_TOLERANCE = 0.20   # m: hips at the mid frame within this of the middle of the path
+FLOOR_TOLERANCE = 0.01  # m: deform feet and toes never lower than this below the keys' floor
+FOLLOW_POSITION = 0.01  # m
+FOLLOW_ANGLE = 1.0      # degrees
+IK_MIDDLE = ("DEF-shin.L", "DEF-shin.R", "DEF-forearm.L", "DEF-forearm.R")
+"""Knees and elbows of IK limbs: Rigify's IK chains have IK stretch 0.1, so Blender's IK solver shortens a bent
+limb by up to about 3 % and the knee or elbow lands off the generated one (see test_ik_knees_and_elbows...)."""
+TWISTED = ("DEF-thigh.L", "DEF-thigh.R", "DEF-upper_arm.L", "DEF-upper_arm.R") + IK_MIDDLE
+"""Bones whose twist about their own axis Rigify keeps apart from the controls (their direction is checked)."""
+
+
+@pytest.fixture(scope="module")
+def rig_file(addon, tmp_path_factory):
+    rr.enable_rigify()
+    path = str(tmp_path_factory.mktemp("rigify") / "generated.blend")
+    rr.generate(path)
+    yield path
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.ops.preferences.addon_disable(module="rigify")   # its load_post handler would outlive the module
+
+
+def _walk(rig_file):
+    ob = rr.keyed_walk(rig_file)
+    h.select_keys(ob, (rr.KEY_A, rr.KEY_B))
+    return ob
+
+
+def test_generated_rig_is_in_betweened_through_its_controls(rig_file):
+    from phasebetween_addon import control_rig, gaps, rig_io
+
+    ob = _walk(rig_file)
+    assert control_rig.rig_kind(ob) == "rigify"
+    assert control_rig.uses_control_path(ob, rig_io.detect_rig_map(ob))
+    assert control_rig.deform_map(ob).bones["Foot_L"] == "DEF-foot.L"
+    fcurves = {(fc.data_path, fc.array_index): fc for fc in gaps.channelbag_of(ob).fcurves}
+    modes = control_rig.limb_modes(ob, fcurves, [rr.KEY_A, rr.KEY_B])
+    assert all(m.ik and not m.fk and not m.pole for m in modes.values())   # the generated rig's defaults
+    names = {c.name for c in control_rig.controls_for(modes)}
+    assert {"torso", "foot_ik.L", "hand_ik.R", "thigh_ik.L"} <= names and "thigh_fk.L" not in names
+    ob.pose.bones["thigh_parent.L"]["IK_FK"] = 1.0      # the left leg switched to FK
+    ob.pose.bones["upper_arm_parent.R"]["pole_vector"] = True
+    modes = control_rig.limb_modes(ob, fcurves, [rr.KEY_A, rr.KEY_B])
+    names = {c.name for c in control_rig.controls_for(modes)}
+    assert {"thigh_fk.L", "shin_fk.L", "foot_fk.L", "foot_ik.R", "upper_arm_ik_target.R"} <= names
+    assert "foot_ik.L" not in names and "upper_arm_ik.R" not in names
+
+
+def test_no_keys_on_the_controls_is_refused_naming_them(rig_file, tiny_model):
+    from phasebetween_addon import pipeline
+    from phasebetween_addon.runtime_bridge import InputError
+
+    bpy.ops.wm.open_mainfile(filepath=rig_file)
+    ob = rr.rig()
+    pb = ob.pose.bones["f_index.01.L"]          # a finger control only: no body pose to fill
+    for frame in (rr.KEY_A, rr.KEY_B):
+        pb.keyframe_insert("rotation_quaternion", frame=frame)
+    before = h.snapshot(ob)
+    with pytest.raises(InputError, match="body controls.*torso"):
+        pipeline.inbetween(ob, bpy.context.scene, pipeline.InbetweenSettings(model_path=tiny_model))
+    h.assert_same(h.snapshot(ob), before)
+
+
+def test_auto_rig_pro_deform_bones_are_refused_naming_the_rig(addon, tiny_model):
+    from phasebetween_addon import pipeline
+    from phasebetween_addon.runtime_bridge import InputError
+    from model_runtime.rigs import auto_rig_pro
+
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bones = [("c_root_master.x", None, (0, 0, 0), (0, 0.3, 0)), ("c_foot_ik.l", None, (0.1, 0, 0), (0.1, -0.1, 0))]
+    for i, name in enumerate(n[0] for n in auto_rig_pro.PRESET.candidates.values()):
+        bones.append((name, None, (0.0, 0.0, 0.1 * i), (0.0, 0.0, 0.1 * i + 0.05)))
+    ob = rb.new_armature("ARP", bones)
+    pb = ob.pose.bones["c_foot_ik.l"]
+    for frame, z in ((1, 0.0), (31, 0.3)):
+        pb.location = (0.0, 0.0, z)
+        pb.keyframe_insert("location", frame=frame)
+    before = h.snapshot(ob)
+    with pytest.raises(InputError, match="Auto-Rig Pro.*FK"):
+        pipeline.inbetween(ob, bpy.context.scene, pipeline.InbetweenSettings(model_path=tiny_model))
+    h.assert_same(h.snapshot(ob), before)
+
+
+def _targets(ob, result, fps):
+    """The runtime's generated frames as the deform bones' armature-space matrices (F, D, 4, 4)."""
+    from phasebetween_addon import armature_io, control_rig, control_rig_fill
+    from model_runtime import retarget
+
+    rig_map = control_rig.deform_map(ob)
+    rest = control_rig_fill.joint_rest(ob, rig_map)
+    retargeter = retarget.Retargeter(rig_map, rest, feet=armature_io.RIG_FEET)
+    frames = rr.KEY_A + np.asarray(result.times_s) * fps
+    return frames, rest.bone_names, retargeter.from_canonical(result.local_rot, result.hips_pos)
+
+
+def _follow(ob, frames, names, targets):
+    """Head distance (F, D) m, rotation (F, D) and direction (F, D) errors in degrees, Blender's evaluation."""
+    from phasebetween_addon import control_solver, rig_io
+
+    pose = rig_io.read_pose_matrices(ob, frames, names)
+    dist, angle = control_solver.deform_errors(pose, targets)
+    y = lambda m: m[..., :3, 1] / np.linalg.norm(m[..., :3, 1], axis=-1, keepdims=True)
+    direction = np.degrees(np.arccos(np.clip(np.sum(y(pose) * y(targets), -1), -1.0, 1.0)))
+    return dist, angle, direction
+
+
+@pytest.mark.needs_model
+def test_walk_on_ik_controls_end_to_end(rig_file, quality_model):
+    from phasebetween_addon import runtime_bridge
+
+    ob = _walk(rig_file)
+    name = ob.name
+    before = h.snapshot(ob)
+    model = runtime_bridge.load_inbetweener(quality_model)
+    bpy.ops.ed.undo_push(message="before in-between")
+    with h.spy_fill(model) as calls:
+        assert h.run_inbetween(ob, model_path=quality_model) == {"FINISHED"}
+    bpy.ops.ed.undo_push(message="after in-between")
+    ob = bpy.data.objects[name]
+    (requests, fps, results), = calls
+    after = h.snapshot(ob)
+
+    # the animator's keys: bit-identical; controls written one key per frame strictly inside the gap
+    inside = np.arange(rr.KEY_A + 1, rr.KEY_B, dtype=np.float32)
+    for key, old in before.items():
+        x = after[key]["co"][:, 0]
+        ends = np.isin(x, [rr.KEY_A, rr.KEY_B])
+        np.testing.assert_array_equal(after[key]["co"][ends], old["co"], err_msg=str(key))
+        np.testing.assert_array_equal(x[~ends], inside, err_msg=str(key))
+    written = {k[0].split('"')[1] for k in after}
+    assert {"torso", "foot_ik.L", "foot_ik.R", "hand_ik.L", "hand_ik.R", "thigh_ik.L", "neck"} <= written
+    assert not any(n.startswith(("DEF-", "ORG-", "MCH-")) for n in written)
+    for key, keys in after.items():
+        assert all(np.isfinite(keys[a]).all() for a in ("co", "handle_left", "handle_right")), key
+
+    # the motion, as Blender evaluates the deform bones
+    frames = np.arange(rr.KEY_A, rr.KEY_B + 1)
+    feet = rr.world_points(ob, rr.FEET, frames)        # (F, 4, 2, 3) heads and tails
+    hips = rr.world_points(ob, ["DEF-spine"], frames)[:, 0, 0]
+    floor = feet[[0, -1]][..., 2].min()
+    lift = feet[:, :2, 0, 2].max(axis=0) - feet[0, :2, 0, 2]
+    mid = len(frames) // 2
+    middle = 0.5 * (hips[0] + hips[-1])
+    print(f"\n[rigify] foot lift L {lift[0] * 100:.1f} cm, R {lift[1] * 100:.1f} cm; lowest foot/toe "
+          f"{(feet[..., 2].min() - floor) * 100:.1f} cm from the keys' floor; hips at the mid frame "
+          f"{np.linalg.norm(hips[mid, :2] - middle[:2]) * 100:.1f} cm from the middle of the path")
+    assert lift.min() >= LIFT
+    assert feet[..., 2].min() >= floor - FLOOR_TOLERANCE
+    assert np.linalg.norm(hips[mid, :2] - middle[:2]) <= MID_TOLERANCE
+    assert np.isfinite(feet).all() and np.isfinite(hips).all()
+
+    # the deform bones land on the pose the runtime generated
+    frames, names, targets = _targets(ob, results[0], fps)
+    dist, angle, direction = _follow(ob, frames, names, targets)
+    for i, n in enumerate(names):
+        print(f"  {n:18s} head {dist[:, i].max() * 100:5.2f} cm  rotation {angle[:, i].max():6.2f} deg  "
+              f"direction {direction[:, i].max():5.2f} deg")
+    exact = [i for i, n in enumerate(names) if n not in IK_MIDDLE]
+    untwisted = [i for i, n in enumerate(names) if n not in TWISTED]
+    aimed = [i for i, n in enumerate(names) if n in TWISTED and n not in IK_MIDDLE]
+    assert dist[:, exact].max() <= FOLLOW_POSITION
+    assert angle[:, untwisted].max() <= FOLLOW_ANGLE
+    assert direction[:, aimed].max() <= FOLLOW_ANGLE
+
+    bpy.ops.ed.undo()
+    h.assert_same(h.snapshot(bpy.data.objects[name]), before)
