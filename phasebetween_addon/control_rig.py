@@ -11,7 +11,7 @@ A generated Rigify rig (``rig_id`` on the armature data, ``DEF-``/``ORG-``/``MCH
 
 Each :class:`Control` names the deform bone it is solved to place (``owner``) and how: ``"full"``
 (location and rotation), ``"rotation"``, ``"location"``, ``"aim"`` (turned about its head to bring the owner's head
-onto the target's), or ``"swivel"`` (turn the knee/elbow plane about the
+onto the target's), ``"twist"`` (turned about its own axis), or ``"swivel"`` (turn the knee/elbow plane about the
 hip-ankle / shoulder-wrist line: by rotating an IK chain's root control about its own axis, or by moving
 a pole control).  ``stage`` orders the solve: a control is solved after everything that moves its parent.
 """
@@ -38,7 +38,7 @@ _SWITCH_BONE = {"leg": "thigh_parent", "arm": "upper_arm_parent"}
 class Control:
     name: str                 # control bone
     owner: str                # deform bone it places
-    mode: str                 # "full" | "rotation" | "location" | "aim" | "swivel"
+    mode: str                 # "full" | "rotation" | "location" | "aim" | "twist" | "swivel"
     stage: int
     chain: tuple[str, str, str] = ()   # swivel: (root, middle, end) deform bones of the limb (their targets)
     measured: tuple[str, str, str] = ()   # swivel: the bones that show the IK chain's own pose (before tweaks)
@@ -176,12 +176,13 @@ SPINE = (
     Control("torso", "DEF-spine.001", "full", 0),
     Control("spine_fk", "DEF-spine", "aim", 1),
     Control("spine_fk.002", "DEF-spine.003", "aim", 1),
+    Control("tweak_spine", "DEF-spine", "twist", 2),
     Control("spine_fk.003", "DEF-spine.003", "rotation", 2),
     Control("neck", "DEF-spine.004", "rotation", 3),
     Control("head", "DEF-spine.006", "rotation", 4),
 )
 """The torso places the spine's middle bone; the FK spine controls bend the hips and the chest onto theirs
-(the hips and chest controls keep their own keys)."""
+and the hips tweak twists the hips (the hips and chest controls keep their own keys)."""
 
 
 def controls_for(modes: dict[str, LimbMode]) -> tuple[Control, ...]:

@@ -179,13 +179,17 @@ def _path_world(settings, depsgraph):
 
 
 def _follow_warning(obj, names, all_frames, all_targets) -> tuple[str, ...]:
+    """A warning when a deform bone's head or direction ended up off the generated pose (their twist about
+    their own axis is Rigify's: it spreads forearm and thigh twist over the limb's segments)."""
     pose = rig_io.read_pose_matrices(obj, all_frames, names)
-    dist, angle = control_solver.deform_errors(pose, all_targets)
+    dist = np.linalg.norm(pose[..., :3, 3] - all_targets[..., :3, 3], axis=-1)
+    y = lambda m: m[..., :3, 1] / np.maximum(np.linalg.norm(m[..., :3, 1], axis=-1, keepdims=True), 1e-12)
+    angle = np.degrees(np.arccos(np.clip(np.sum(y(pose) * y(all_targets), -1), -1.0, 1.0)))
     if dist.max() <= FOLLOW_POSITION and angle.max() <= FOLLOW_ANGLE_DEG:
         return ()
     worst = names[int(np.unravel_index(np.argmax(dist / FOLLOW_POSITION + angle / FOLLOW_ANGLE_DEG), dist.shape)[1])]
     return (f"The controls could not place every deform bone exactly (up to {dist.max() * 100:.1f} cm and "
-            f"{angle.max():.1f} degrees off, worst '{worst}'): check limits, locks and IK stretch on the rig.",)
+            f"{angle.max():.1f} degrees off, worst '{worst}'): check limits, locks and IK settings on the rig.",)
 
 
 def inbetween(obj, scene, settings, channelbag, progress=None, depsgraph=None):

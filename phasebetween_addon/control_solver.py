@@ -7,8 +7,8 @@
 deform bone each places.  Per frame the scene is set to it (switches, follow sliders and unsolved
 controls take their animated values), then the controls are corrected stage by stage from what Blender
 evaluates -- a control moves by the rigid motion that takes its deform bone's evaluated matrix onto the
-target, exact where the deform bone follows the control rigidly -- until the deform bones are within
-POSITION_EPS / ANGLE_EPS_DEG, a sweep stops improving them, or MAX_SWEEPS sweeps are done.  The result is each control's
+target, exact where the deform bone follows the control rigidly -- until no control would move by more
+than POSITION_EPS / ANGLE_EPS_DEG, or MAX_SWEEPS sweeps are done.  The result is each control's
 ``matrix_basis``; the controls' channels are left changed (the caller restores them).
 """
 from __future__ import annotations
@@ -24,8 +24,8 @@ from .runtime_bridge import runtime_module
 orthonormal = runtime_module("retarget").orthonormal
 
 MAX_SWEEPS = 8
-POSITION_EPS = 2e-4
-ANGLE_EPS_DEG = 0.05
+POSITION_EPS = 1e-3
+ANGLE_EPS_DEG = 0.1
 STRAIGHT = 0.05
 """A limb whose middle joint is nearer its root-end line than this fraction of that line counts as straight."""
 
@@ -133,6 +133,16 @@ def _location_step(C, O, T):
     return out
 
 
+def _twist_step(C, O, T):
+    """C turned about its own axis by the twist, about the bone's axis, that takes the bone at O onto T."""
+    axis = _unit(O[:3, 1])
+    angle = _twist_angle(_rotation(O), _rotation(T), axis)
+    own = _unit(C[:3, 1]) * (1.0 if np.dot(C[:3, 1], axis) >= 0 else -1.0)
+    out = C.copy()
+    out[:3, :3] = _axis_rotation(own, angle) @ C[:3, :3]
+    return out
+
+
 def _aim_step(C, O, T):
     """C turned about its head by the least rotation that takes the bone's head at O onto T's head."""
     a, b = _unit(O[:3, 3] - C[:3, 3]), _unit(T[:3, 3] - C[:3, 3])
@@ -149,7 +159,8 @@ def _step(control, M, T, index, target_index):
     if control.mode == "swivel":
         return _pole_step(C, M, T, control, index, target_index)
     O, G = M[index[control.owner]], T[target_index[control.owner]]
-    step = {"full": _full_step, "rotation": _rotation_step, "location": _location_step, "aim": _aim_step}[control.mode]
+    step = {"full": _full_step, "rotation": _rotation_step, "location": _location_step, "aim": _aim_step,
+            "twist": _twist_step}[control.mode]
     return step(C, O, G)
 
 
@@ -179,6 +190,15 @@ def _followers(posed, pbs, layer) -> list[np.ndarray]:
     return out
 
 
+def _extrapolated(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(C, 4, 4) matrices one step on from ``a`` through ``b`` (rotation about the same axis again, same move)."""
+    out = b.copy()
+    ra, rb = _rotation(a), _rotation(b)
+    out[:, :3, :3] = (rb @ np.swapaxes(ra, -1, -2)) @ b[:, :3, :3]
+    out[:, :3, 3] = 2.0 * b[:, :3, 3] - a[:, :3, 3]
+    return out
+
+
 def _change(a: np.ndarray, b: np.ndarray) -> float:
     """How far two control matrices (C, 4, 4) are apart, in units of POSITION_EPS / ANGLE_EPS_DEG."""
     dist, angle = deform_errors(a, b)
@@ -191,7 +211,7 @@ def solve(obj, scene, controls, frames, target_names, targets) -> np.ndarray:
     One Blender evaluation per sweep: the controls are stepped stage by stage on a prediction (each
     step moves the bones that follow the control rigidly with it), then set together; a control whose
     parent is predicted to move is set relative to its current parent so that it lands after the update.
-    A sweep ends the frame's solve when no control moved by more than POSITION_EPS / ANGLE_EPS_DEG.
+    The frame's solve ends when no control would move by more than POSITION_EPS / ANGLE_EPS_DEG.
     """
     posed = _Posed(obj)
     index = posed.index
@@ -204,28 +224,30 @@ def solve(obj, scene, controls, frames, target_names, targets) -> np.ndarray:
     for i, f in enumerate(frames):
         whole = int(math.floor(f))
         scene.frame_set(whole, subframe=float(f) - whole)
-        if i > 0:   # start from the previous frame's solution
-            _set_basis(pbs, out[i - 1])
+        if i > 0:   # start from the previous frames' solution, carried on at its speed
+            _set_basis(pbs, out[i - 1] if i == 1 else _extrapolated(out[i - 2], out[i - 1]))
             layer.update()
         if followers is None:
             followers = _followers(posed, pbs, layer)
         for _sweep in range(MAX_SWEEPS):
             evaluated = posed.read()
             M = evaluated.copy()
-            change = 0.0
+            change, writes = 0.0, []
             for k, control in enumerate(controls):   # sorted by stage
                 if control.mode == "swivel" and not control.pole:
                     basis, degrees = _twisted_basis(pbs[k], M, targets[i], control, index, target_index)
-                    pbs[k].matrix_basis = Matrix(basis.tolist())
+                    writes.append((k, "matrix_basis", basis))
                     change = max(change, degrees / ANGLE_EPS_DEG)
                     continue
                 before = M[bones[k]].copy()
                 wanted = _step(control, M, targets[i], index, target_index)
                 M[followers[k]] = (wanted @ np.linalg.inv(before)) @ M[followers[k]]
-                pbs[k].matrix = Matrix((evaluated[bones[k]] @ np.linalg.inv(before) @ wanted).tolist())
+                writes.append((k, "matrix", evaluated[bones[k]] @ np.linalg.inv(before) @ wanted))
                 change = max(change, _change(wanted[None], evaluated[bones[k]][None]))
-            layer.update()
             if change < 1.0:
-                break
+                break   # what Blender evaluated is already the solution
+            for k, attr, m in writes:
+                setattr(pbs[k], attr, Matrix(m.tolist()))
+            layer.update()
         out[i] = [np.array(pb.matrix_basis, dtype=np.float64) for pb in pbs]
     return out

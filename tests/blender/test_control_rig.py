@@ -19,13 +19,14 @@ from tests.blender import rigify_rig as rr
 LIFT = 0.05            # m: each deform foot lifts at least this much during the gap
 MID_TOLERANCE = 0.20   # m: hips at the mid frame within this of the middle of the path
 FLOOR_TOLERANCE = 0.01  # m: deform feet and toes never lower than this below the keys' floor
+SOLES = ("ORG-heel.02.L", "ORG-heel.02.R")
+"""The heel bones lie on the soles: at the keys they give the floor the character stands on (the deform toe
+bones run inside the toes, 1.7 cm above it)."""
 FOLLOW_POSITION = 0.01  # m
 FOLLOW_ANGLE = 1.0      # degrees
-IK_MIDDLE = ("DEF-shin.L", "DEF-shin.R", "DEF-forearm.L", "DEF-forearm.R")
-"""Knees and elbows of IK limbs: Rigify's IK chains have IK stretch 0.1, so Blender's IK solver shortens a bent
-limb by up to about 3 % and the knee or elbow lands off the generated one (see test_ik_knees_and_elbows...)."""
-TWISTED = ("DEF-thigh.L", "DEF-thigh.R", "DEF-upper_arm.L", "DEF-upper_arm.R") + IK_MIDDLE
-"""Bones whose twist about their own axis Rigify keeps apart from the controls (their direction is checked)."""
+TWISTED = ("DEF-thigh.L", "DEF-thigh.R", "DEF-upper_arm.L", "DEF-upper_arm.R", "DEF-forearm.L", "DEF-forearm.R")
+"""Bones whose twist about their own axis Rigify spreads over the limb's segments by itself: their heads and
+directions are checked, not their twist."""
 
 
 @pytest.fixture(scope="module")
@@ -155,12 +156,14 @@ def test_walk_on_ik_controls_end_to_end(rig_file, quality_model):
     frames = np.arange(rr.KEY_A, rr.KEY_B + 1)
     feet = rr.world_points(ob, rr.FEET, frames)        # (F, 4, 2, 3) heads and tails
     hips = rr.world_points(ob, ["DEF-spine"], frames)[:, 0, 0]
-    floor = feet[[0, -1]][..., 2].min()
+    floor = rr.world_points(ob, SOLES, frames[[0, -1]])[..., 2].min()
     lift = feet[:, :2, 0, 2].max(axis=0) - feet[0, :2, 0, 2]
     mid = len(frames) // 2
     middle = 0.5 * (hips[0] + hips[-1])
-    print(f"\n[rigify] foot lift L {lift[0] * 100:.1f} cm, R {lift[1] * 100:.1f} cm; lowest foot/toe "
-          f"{(feet[..., 2].min() - floor) * 100:.1f} cm from the keys' floor; hips at the mid frame "
+    sunk = (feet[[0, -1]].min(axis=0) - feet.min(axis=0))[..., 2].max()
+    print(f"\n[rigify] foot lift L {lift[0] * 100:.1f} cm, R {lift[1] * 100:.1f} cm; lowest foot/toe point "
+          f"{(feet[..., 2].min() - floor) * 100:.1f} cm from the keys' floor (a point at most {sunk * 100:.1f} cm "
+          f"below its own height at the keys); hips at the mid frame "
           f"{np.linalg.norm(hips[mid, :2] - middle[:2]) * 100:.1f} cm from the middle of the path")
     assert lift.min() >= LIFT
     assert feet[..., 2].min() >= floor - FLOOR_TOLERANCE
@@ -173,12 +176,10 @@ def test_walk_on_ik_controls_end_to_end(rig_file, quality_model):
     for i, n in enumerate(names):
         print(f"  {n:18s} head {dist[:, i].max() * 100:5.2f} cm  rotation {angle[:, i].max():6.2f} deg  "
               f"direction {direction[:, i].max():5.2f} deg")
-    exact = [i for i, n in enumerate(names) if n not in IK_MIDDLE]
     untwisted = [i for i, n in enumerate(names) if n not in TWISTED]
-    aimed = [i for i, n in enumerate(names) if n in TWISTED and n not in IK_MIDDLE]
-    assert dist[:, exact].max() <= FOLLOW_POSITION
+    assert dist.max() <= FOLLOW_POSITION
+    assert direction.max() <= FOLLOW_ANGLE
     assert angle[:, untwisted].max() <= FOLLOW_ANGLE
-    assert direction[:, aimed].max() <= FOLLOW_ANGLE
 
     bpy.ops.ed.undo()
     h.assert_same(h.snapshot(bpy.data.objects[name]), before)
