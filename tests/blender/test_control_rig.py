@@ -183,3 +183,29 @@ def test_walk_on_ik_controls_end_to_end(rig_file, quality_model):
 
     bpy.ops.ed.undo()
     h.assert_same(h.snapshot(bpy.data.objects[name]), before)
+
+
+@pytest.mark.needs_model
+def test_limbs_switched_to_fk_get_their_fk_controls_keyed(rig_file, quality_model):
+    """The left leg and the right arm switched to FK (IK_FK = 1): their FK chains are written and follow the
+    generated pose; their IK controls keep their keys; the other limbs stay on IK."""
+    ob = _walk(rig_file)
+    ob.pose.bones["thigh_parent.L"]["IK_FK"] = 1.0
+    ob.pose.bones["upper_arm_parent.R"]["IK_FK"] = 1.0
+    before = h.snapshot(ob)
+    from phasebetween_addon import runtime_bridge
+
+    model = runtime_bridge.load_inbetweener(quality_model)
+    with h.spy_fill(model) as calls:
+        assert h.run_inbetween(ob, model_path=quality_model) == {"FINISHED"}
+    (_requests, fps, results), = calls
+    after = h.snapshot(ob)
+    written = {k[0].split('"')[1] for k, v in after.items() if len(v["co"]) > 2}
+    assert {"thigh_fk.L", "shin_fk.L", "foot_fk.L", "upper_arm_fk.R", "forearm_fk.R", "hand_fk.R"} <= written
+    assert {"foot_ik.R", "hand_ik.L"} <= written and not {"foot_ik.L", "hand_ik.R"} & written
+    for key in ('pose.bones["foot_ik.L"].location', 'pose.bones["hand_ik.R"].location'):
+        h.assert_same({key: after[(key, 0)]}, {key: before[(key, 0)]})
+    frames, names, targets = _targets(ob, results[0], fps)
+    dist, _angle, direction = _follow(ob, frames, names, targets)
+    print(f"\n[rigify FK] heads within {dist.max() * 100:.2f} cm, directions within {direction.max():.2f} deg")
+    assert dist.max() <= FOLLOW_POSITION and direction.max() <= FOLLOW_ANGLE
