@@ -71,7 +71,8 @@ def _check_channels(obj, fcurves, controls) -> None:
     locked = sorted({name for name, prop, size in _written(obj, controls) for i in range(size)
                      if (fc := fcurves.get((armature_io.bone_data_path(name, prop), i))) is not None and fc.lock})
     if locked:
-        raise InputError("Locked F-curves on " + ", ".join(locked) + ": unlock them (Graph Editor, channel lock) first.")
+        raise InputError("Locked F-curves on " + ", ".join(locked)
+                         + ": unlock them (Graph Editor, channel lock) first.")
 
 
 def _writes_location(pb, control) -> bool:

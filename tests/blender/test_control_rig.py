@@ -8,6 +8,8 @@ on the generated pose.
 """
 from __future__ import annotations
 
+import time
+
 import bpy
 import numpy as np
 import pytest
@@ -132,8 +134,10 @@ def test_walk_on_ik_controls_end_to_end(rig_file, quality_model):
     before = h.snapshot(ob)
     model = runtime_bridge.load_inbetweener(quality_model)
     bpy.ops.ed.undo_push(message="before in-between")
+    started = time.perf_counter()
     with h.spy_fill(model) as calls:
         assert h.run_inbetween(ob, model_path=quality_model) == {"FINISHED"}
+    print(f"\n[rigify] In-between of {rr.KEY_B - rr.KEY_A - 1} frames: {time.perf_counter() - started:.1f} s")
     bpy.ops.ed.undo_push(message="after in-between")
     ob = bpy.data.objects[name]
     (requests, fps, results), = calls
