@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import armature_io, control_rig, control_solver, fcurve_io, gaps, path_sampling, rig_io, rotation_channels
+from . import (armature_io, control_rig, control_solver, fcurve_io, gaps, muted_curves, path_sampling, rig_io,
+               rotation_channels, whole_frames)
 from .runtime_bridge import GapRequest, InputError, load_inbetweener, runtime_module, skeleton
 
 retarget = runtime_module("retarget")
@@ -58,7 +59,7 @@ def carried_targets(obj, controls, names, targets):
 
 
 def _key_count_check(obj, control_curves) -> None:
-    n = len(gaps.key_frames(control_curves))
+    n = len(gaps.key_frames(control_curves, user_only=True))
     if n < 2:
         raise InputError(
             f"Rigify rig '{obj.name}' has {n} keyframe(s) on its body controls (torso, chest, neck, head, foot_ik, "
@@ -160,12 +161,24 @@ def _updates(obj, fcurves, controls, gap, frames, basis):
     return out
 
 
-def _write(channelbag, fcurves, per_curve) -> int:
+def _write(channelbag, fcurves, per_curve, muted) -> int:
+    per_curve = {k: v for k, v in per_curve.items() if (armature_io.bone_data_path(k[0], k[1]), k[2]) not in muted}
     for (name, prop, index), per_gap in per_curve.items():
         path = armature_io.bone_data_path(name, prop)
         fc = fcurves.get((path, index)) or fcurve_io.ensure_fcurve(channelbag, path, index, name)
         fcurve_io.write_keys(fc, fcurve_io.merge_gaps(fcurve_io.read_keys(fc), sorted(per_gap, key=lambda g: g[0])))
     return len(per_curve)
+
+
+def _skipped_warnings(per_curve, muted, settings) -> tuple[str, ...]:
+    out = []
+    names = [f"{n} {p}[{i}]" for n, p, i in per_curve if (armature_io.bone_data_path(n, p), i) in muted]
+    if names:
+        out.append("Muted F-curves were skipped (not read, no keys written): " + ", ".join(names)
+                   + ". Unmute them and run again to in-between them.")
+    if getattr(settings, "key_mode", "EVERY_FRAME") == "SPARSE":
+        out.append("Sparse keys are not available on control rigs yet: the controls were keyed on every frame.")
+    return tuple(out)
 
 
 def _path_world(settings, depsgraph):
@@ -201,9 +214,9 @@ def inbetween(obj, scene, settings, channelbag, progress=None, depsgraph=None):
     rest = joint_rest(obj, rig_map)
     names = rest.bone_names
     retargeter = retarget.Retargeter(rigs.RigMap(rig_map.preset, rig_map.bones), rest, feet=armature_io.RIG_FEET)
-    fcurves = armature_io.fcurve_table(channelbag)
+    fcurves, muted = muted_curves.split(armature_io.fcurve_table(channelbag))
     candidates = [c for c in control_rig.all_controls() if c.name in obj.pose.bones]
-    control_curves = gaps.bone_fcurves(channelbag, sorted({c.name for c in candidates}))
+    control_curves = muted_curves.unmuted(gaps.bone_fcurves(channelbag, sorted({c.name for c in candidates})))
     _key_count_check(obj, control_curves)
     gap_list = gaps.find_gaps(control_curves, scene.frame_current + scene.frame_subframe, settings.frame_range)
     per_gap_controls = []
@@ -217,7 +230,7 @@ def inbetween(obj, scene, settings, channelbag, progress=None, depsgraph=None):
     fps = pipeline.scene_fps(scene)
     model = load_inbetweener(settings.model_path, settings.threads)
     pipeline._check_model_limits(model, gap_list, fps, settings.style)
-    first_key = float(gaps.key_frames(control_curves)[0])
+    first_key = float(gaps.key_frames(control_curves, user_only=True)[0])
     keep = (scene.frame_current, scene.frame_subframe)
     saved = _snapshot(obj, sorted({c.name for c in candidates}))
     per_curve: dict = {}
@@ -225,6 +238,7 @@ def inbetween(obj, scene, settings, channelbag, progress=None, depsgraph=None):
     try:
         requests = _requests(obj, retargeter, names, gap_list, fps, settings, path_world, first_key)
         results = model.fill(requests, fps, progress=progress)
+        results = whole_frames.on_whole_frames(results, requests, gap_list, fps)   # keys on whole frames
         for (a, b), controls, res in zip(gap_list, per_gap_controls, results):
             frames = a + np.asarray(res.times_s, np.float64) * fps
             targets = retargeter.from_canonical(res.local_rot, res.hips_pos)
@@ -236,8 +250,9 @@ def inbetween(obj, scene, settings, channelbag, progress=None, depsgraph=None):
     finally:
         scene.frame_set(keep[0], subframe=keep[1])
         _restore(obj, saved)
-    n_curves = _write(channelbag, fcurves, per_curve)
+    n_curves = _write(channelbag, fcurves, per_curve, muted)
     warnings = _follow_warning(obj, names, np.concatenate(all_frames), np.concatenate(all_targets))
+    warnings += _skipped_warnings(per_curve, muted, settings)
     _restore(obj, saved)
     scene.frame_set(keep[0], subframe=keep[1])   # keyed channels show their new curves, the others what they held
     n_frames = sum(len(f) for f in all_frames)
