@@ -7,7 +7,7 @@ Name tables for common rig families are data, one small module each
 :mod:`.unreal`); :mod:`.generic` recognises common words plus a side marker
 (``Left``/``Right``, ``.L``/``.R``, ``_L``/``_R``, ``_l``/``_r``, ``L_``...).
 
-    detect(bone_names) -> RigMap          # the best preset for these names
+    detect(bone_names, geometry=None) -> RigMap   # the best preset; by structure where none fits
     RigMap.missing_required -> list[str]  # required joints left unmapped
     REQUIRED_JOINTS, OPTIONAL_JOINTS
 
@@ -15,6 +15,10 @@ Required joints must be mapped for retargeting; optional ones (Chest, Neck,
 shoulders, toes) may be missing and are then held at their reference pose
 relative to their parent (see :mod:`model_runtime.retarget`).  A rig with a
 single spine bone maps it to ``Spine``.
+
+With a :class:`~.structure.RigGeometry` (hierarchy and rest heads/tails), a preset still wins when it
+maps every required joint; otherwise :mod:`.structure` finds the humanoid from the geometry (preset
+``"structure"``, with a confidence per joint).
 """
 from __future__ import annotations
 
@@ -23,6 +27,7 @@ import dataclasses
 from ..skeleton import SKELETON
 from . import auto_rig_pro, canonical, generic, mixamo, rigify, unreal
 from .preset import RigPreset
+from .structure import RigGeometry, StructureMatch, detect_structure
 
 OPTIONAL_JOINTS: tuple[str, ...] = ("Chest", "Neck", "Shoulder_L", "Shoulder_R", "Toes_L", "Toes_R")
 """Canonical joints a rig may lack; they are derived (held relative to their parent)."""
@@ -43,8 +48,14 @@ PRESETS: tuple[RigPreset, ...] = (
 )
 """Known rig families, most specific first (ties in :func:`detect` go to the earlier one)."""
 
-PRESET_NAMES: tuple[str, ...] = tuple(p.name for p in PRESETS) + ("custom",)
+STRUCTURE = "structure"
+""":attr:`RigMap.preset` of a map found from the rig's hierarchy and rest geometry."""
+
+PRESET_NAMES: tuple[str, ...] = tuple(p.name for p in PRESETS) + (STRUCTURE, "custom")
 """Valid values of :attr:`RigMap.preset` ("custom" = edited by hand)."""
+
+CONFIDENCE_LABELS = ((0.8, "high"), (0.5, "medium"), (0.0, "low"))
+"""Lowest confidence -> word shown to the user."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,6 +64,8 @@ class RigMap:
 
     preset: str
     bones: dict[str, str | None]
+    confidence: dict[str, float] | None = dataclasses.field(default=None, compare=False)
+    """Joint -> 0..1 for maps found by structure; None for name presets and edited maps."""
 
     def __post_init__(self):
         unknown = sorted(set(self.bones) - set(SKELETON.names))
@@ -69,6 +82,21 @@ class RigMap:
     @property
     def missing_optional(self) -> list[str]:
         return [n for n in OPTIONAL_JOINTS if not self.bones[n]]
+
+    @property
+    def confidence_label(self) -> str | None:
+        """"high" / "medium" / "low" from the lowest confidence of a mapped joint; None without confidences."""
+        if not self.confidence:
+            return None
+        low = min(self.confidence.values())
+        return next(word for floor, word in CONFIDENCE_LABELS if low >= floor)
+
+    def summary(self) -> str:
+        """One line for the UI, e.g. "Detected by structure: 21/21 joints, confidence high"."""
+        n = len(self.mapped())
+        if self.preset == STRUCTURE:
+            return f"Detected by structure: {n}/{len(SKELETON.names)} joints, confidence {self.confidence_label}"
+        return f"Preset {self.preset}: {n}/{len(SKELETON.names)} joints"
 
     @property
     def is_complete(self) -> bool:
@@ -97,12 +125,7 @@ def map_with_preset(preset_name: str, bone_names) -> RigMap:
     raise ValueError(f"unknown rig preset {preset_name!r}; known: {[p.name for p in PRESETS]}")
 
 
-def detect(bone_names) -> RigMap:
-    """Best preset for these bone names: the one mapping most joints (required count double).
-
-    Missing joints are None; check :attr:`RigMap.missing_required` before retargeting.
-    """
-    names = list(bone_names)
+def _best_preset(names) -> RigMap:
     best, best_score = None, -1
     for p in PRESETS:
         bones = p.match(names)
@@ -112,5 +135,40 @@ def detect(bone_names) -> RigMap:
     return best
 
 
-__all__ = ["RigMap", "RigPreset", "detect", "map_with_preset", "PRESETS", "PRESET_NAMES",
+def detect(bone_names, geometry: RigGeometry | None = None) -> RigMap:
+    """Best preset for these bone names: the one mapping most joints (required count double).
+
+    geometry (same bones): a preset that maps every required joint wins, its missing optional joints
+    filled from the structure where that agrees with it; otherwise the structural map, when it maps
+    more required joints.  Missing joints are None; check :attr:`RigMap.missing_required`.
+    """
+    names = list(bone_names)
+    best = _best_preset(names)
+    if geometry is None:
+        return best
+    found = detect_structure(geometry)
+    if best.missing_required:
+        by_structure = RigMap(STRUCTURE, found.bones, dict(found.confidence))
+        if len(by_structure.missing_required) < len(best.missing_required):
+            return by_structure
+        return best
+    return _fill_optional(best, found)
+
+
+def _fill_optional(preset_map: RigMap, found: StructureMatch) -> RigMap:
+    """Optional joints the preset left empty, from the structure where it maps their parent joint alike."""
+    bones = dict(preset_map.bones)
+    used = set(preset_map.mapped().values())
+    for joint in preset_map.missing_optional:
+        parent = SKELETON.names[SKELETON.parents[SKELETON.index(joint)]]
+        child = next((SKELETON.names[c] for c in SKELETON.children(SKELETON.index(joint))), None)
+        agree = found.bones.get(parent) == bones[parent] and (child is None or found.bones.get(child) == bones[child])
+        bone = found.bones.get(joint)
+        if agree and bone and bone not in used:
+            bones[joint] = bone
+            used.add(bone)
+    return RigMap(preset_map.preset, bones)
+
+
+__all__ = ["RigMap", "RigPreset", "RigGeometry", "StructureMatch", "detect", "detect_structure", "STRUCTURE", "map_with_preset", "PRESETS", "PRESET_NAMES",
            "REQUIRED_JOINTS", "OPTIONAL_JOINTS"]
