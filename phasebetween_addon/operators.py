@@ -140,5 +140,5 @@ class PHASEBETWEEN_OT_detect_rig(bpy.types.Operator):
         if missing:
             self.report({"WARNING"}, f"Preset '{rig_map.preset}': pick bones for {', '.join(missing)} in the Rig panel")
         else:
-            self.report({"INFO"}, f"Rig mapped with preset '{rig_map.preset}'")
+            self.report({"INFO"}, f"Rig mapped with preset '{rig_map.preset}': {rig_map.summary()}")
         return {"FINISHED"}

@@ -81,11 +81,14 @@ class PHASEBETWEEN_PT_rig(bpy.types.Panel):
         if not store.preset:
             detected = rig_io.detect_rig_map(obj)
             layout.label(text=f"Auto-detected: {detected.preset} (not stored yet)", icon="INFO")
+            layout.label(text=detected.summary())
             _draw_missing(layout, detected.missing_required, [])
             layout.label(text="Detect stores the map here, one editable bone per joint.")
             return
         missing, absent = rig_io.rig_map_issues(obj)
         layout.label(text=f"Preset: {store.preset}")
+        if store.summary:
+            layout.label(text=store.summary)
         _draw_missing(layout, missing, absent)
         flagged = set(missing) | {j for j, _b in absent}
         required = set(rig_io.rigs.REQUIRED_JOINTS)
@@ -94,7 +97,13 @@ class PHASEBETWEEN_PT_rig(bpy.types.Panel):
             row = col.row(align=True)
             row.alert = item.joint in flagged
             label = item.joint if item.joint in required else f"{item.joint} (optional)"
+            if item.bone and item.confidence < UNSURE:
+                label += " (check)"
             row.prop_search(item, "bone", obj.data, "bones", text=label)
+
+
+UNSURE = 0.8
+"""Joints detected by structure with a confidence below this are labelled "(check)"."""
 
 
 def _draw_missing(layout, missing, absent) -> None:

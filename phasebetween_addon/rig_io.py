@@ -21,6 +21,7 @@ import bpy
 import numpy as np
 from mathutils import Matrix
 
+from .rig_geometry import read_rig_geometry
 from .runtime_bridge import InputError, runtime_module
 
 retarget = runtime_module("retarget")
@@ -100,6 +101,8 @@ def _bone_edited(self, _context):
     owner = getattr(self.id_data, "phasebetween_rig", None)
     if owner is not None and owner.preset and owner.preset != "custom":
         owner.preset = "custom"
+    if self.confidence < 1.0:
+        self.confidence = 1.0   # the user's pick
 
 
 class PHASEBETWEEN_PG_rig_joint(bpy.types.PropertyGroup):
@@ -107,11 +110,15 @@ class PHASEBETWEEN_PG_rig_joint(bpy.types.PropertyGroup):
     bone: bpy.props.StringProperty(
         name="Bone", update=_bone_edited,
         description="Bone of this armature that plays the joint (empty: none; required joints must be mapped)")
+    confidence: bpy.props.FloatProperty(
+        name="Confidence", default=1.0, min=0.0, max=1.0,
+        description="How sure detection by structure was of this bone (1: a name preset or the user's pick)")
 
 
 class PHASEBETWEEN_PG_rig_map(bpy.types.PropertyGroup):
     preset: bpy.props.StringProperty(name="Rig Preset", description="Rig family the map came from, or 'custom'")
     joints: bpy.props.CollectionProperty(type=PHASEBETWEEN_PG_rig_joint)
+    summary: bpy.props.StringProperty(name="Detection", description="What detection found, and how sure it is")
 
 
 RIG_CLASSES = (PHASEBETWEEN_PG_rig_joint, PHASEBETWEEN_PG_rig_map)
@@ -142,7 +149,10 @@ def load_rig_map(obj) -> "rigs.RigMap | None":
     if not store.preset:
         return None
     bones = {it.joint: (it.bone or None) for it in store.joints if it.joint in SKELETON.names}
-    return rigs.RigMap(store.preset, bones)
+    confidence = None
+    if store.preset == rigs.STRUCTURE:
+        confidence = {it.joint: it.confidence for it in store.joints if it.bone and it.joint in SKELETON.names}
+    return rigs.RigMap(store.preset, bones, confidence)
 
 
 def store_rig_map(obj, rig_map: "rigs.RigMap") -> None:
@@ -153,11 +163,14 @@ def store_rig_map(obj, rig_map: "rigs.RigMap") -> None:
         item = store.joints.add()
         item.joint = joint
         item.bone = rig_map.bones[joint] or ""
+        item.confidence = (rig_map.confidence or {}).get(joint, 1.0)
     store.preset = rig_map.preset
+    store.summary = rig_map.summary()
 
 
 def detect_rig_map(obj) -> "rigs.RigMap":
-    return rigs.detect([b.name for b in _armature(obj).bones])
+    """The best name preset; by structure (hierarchy and rest pose) where no preset maps every required joint."""
+    return rigs.detect([b.name for b in _armature(obj).bones], read_rig_geometry(obj))
 
 
 AUTO_PRESET = "AUTO"
@@ -175,7 +188,8 @@ def rig_map_for_preset(obj, preset: str = AUTO_PRESET) -> "rigs.RigMap":
 
 def preset_items() -> list[tuple[str, str, str]]:
     """EnumProperty items: Auto-detect, then every known rig family."""
-    return [(AUTO_PRESET, "Auto-detect", "Pick the rig family whose bone names match best")] + [
+    return [(AUTO_PRESET, "Auto-detect", "The rig family whose bone names match best; where none fits, "
+                                         "the humanoid found from the hierarchy and rest pose")] + [
         (p.name, p.label, f"Map the joints with the {p.label} name table") for p in rigs.PRESETS]
 
 
