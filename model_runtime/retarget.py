@@ -27,7 +27,8 @@ Public API (numpy only; the bpy side that fills these is ``phasebetween_addon/ri
         .points_to_canonical(p (..., 3) Blender world) -> (..., 3) internal canonical (e.g. a path curve)
         .points_from_canonical(p) -> Blender world
         .armature_points_to_canonical(p (..., 3) armature object space) -> internal canonical
-        .scale            canonical metres per Blender world unit (hip-height ratio)
+        .scale            canonical metres per Blender world unit (legs standing on the rest ankles)
+        .floor_offset     canonical height of Blender's world z = 0 (canonical = from_blender(p) * scale + offset up)
         .mapped_bones     bone indices that from_canonical drives (write F-curves only for these)
         .bone_of_joint    (J,) bone index per canonical joint, -1 = unmapped
         .reference_kind   "canonical_rest" (the rig's rest is the training skeleton's) or "aligned"
@@ -54,9 +55,10 @@ rest pose:
   left come from the rig's rest (hips -> head is up, the hips/shoulders give left).
 
 Unmapped (optional) joints keep their reference rotation relative to their parent.  Positions: the
-Hips head, world space, times :attr:`Retargeter.scale` (canonical hip height 0.933 m over the rig's
-rest hip height above its lowest foot/toe head, or by leg length when the rest pose does not stand).
-The canonical ground is Blender's world z = 0.
+Hips head, world space, times :attr:`Retargeter.scale`, raised by :attr:`Retargeter.floor_offset`: the
+rig's rest ankles map to the canonical planted-ankle height and its rest Hips to the reference pose's
+Hips standing on them (:mod:`model_runtime.floor`), so the rig's floor is the model's.  The training
+skeleton itself (``canonical_rest``) keeps its own floor at world z = 0.
 """
 from __future__ import annotations
 
@@ -64,7 +66,7 @@ import dataclasses
 
 import numpy as np
 
-from . import quat
+from . import floor, quat
 from .errors import InputError
 from .rigs import RigMap
 from .skeleton import HIPS, SKELETON, Z_UP_TO_Y_UP, from_blender, to_blender
@@ -254,6 +256,25 @@ def _snap_to_axes(R: np.ndarray) -> np.ndarray:
     return _AXIS_ROTATIONS[k].copy() if ang[k] < AXIS_SNAP_ANGLE else R
 
 
+def _standing(C: np.ndarray, pos, leg_c: float) -> "floor.StandingFit":
+    """Scale and floor offset that stand the canonical reference pose (world rotations C) on the rig's rest
+    ankles (:func:`model_runtime.floor.standing_fit`); a rest pose that does not stand: leg-length scale,
+    canonical floor at world z = 0."""
+    canon = np.zeros((_J, 3))
+    for j, p in enumerate(SKELETON.parents):
+        if p >= 0:
+            canon[j] = canon[p] + C[p] @ SKELETON.offsets[j]
+    ankles = SKELETON.indices(("Foot_L", "Foot_R"))
+    canon_rise = float(np.mean([canon[HIPS, 1] - canon[a, 1] for a in ankles]))
+    rig_ankle = float(np.mean([pos(n)[1] for n in ("Foot_L", "Foot_R")]))
+    leg_u = _leg_length(pos)
+    fit = floor.standing_fit(float(pos("Hips")[1]), rig_ankle, leg_u, canon_rise)
+    if fit is None:
+        leg_canon = _leg_length(lambda n: canon[SKELETON.index(n)])
+        fit = floor.StandingFit(leg_canon / leg_u, 0.0)
+    return fit
+
+
 def _leg_length(pos_of) -> float:
     lens = []
     for s in ("L", "R"):
@@ -299,7 +320,8 @@ class Retargeter:
         heads = from_blender(rest_world[:, :3, 3])                 # (B,3) internal axes, world units
         axes = from_blender(np.einsum("bij,j->bi", U, [0.0, 1.0, 0.0]))  # head -> tail directions
 
-        C, self.scale, self.reference_kind = self._reference(heads, axes)
+        C, fit, self.reference_kind = self._reference(heads, axes)
+        self.scale, self.floor_offset = fit.scale, fit.offset
         self.reference_world_rot = C                                # (J,3,3) internal
         self._K = np.zeros((_J, 3, 3))
         for j, b in enumerate(self.bone_of_joint):
@@ -318,15 +340,9 @@ class Retargeter:
         s, R, _, res = _similarity_fit(canon[mapped], np.stack([P[j] for j in mapped]))
         if s > 0 and res < CONGRUENT_TOLERANCE * leg_c * s:
             R = _snap_to_axes(R)
-            return np.broadcast_to(R, (_J, 3, 3)).copy(), 1.0 / s, "canonical_rest"
+            return np.broadcast_to(R, (_J, 3, 3)).copy(), floor.StandingFit(1.0 / s, 0.0), "canonical_rest"
 
         pos = lambda n: P[SKELETON.index(n)]
-        leg_u = _leg_length(pos)
-        feet = [P[j] for j in SKELETON.indices(("Foot_L", "Foot_R", "Toes_L", "Toes_R")) if j in P]
-        hip_h = pos("Hips")[1] - min(f[1] for f in feet)
-        if hip_h < 0.5 * leg_u:   # rest pose does not stand: use leg length
-            hip_h = leg_u * CANONICAL_HIP_HEIGHT / leg_c
-        scale = CANONICAL_HIP_HEIGHT / hip_h
 
         top = next(j for j in SKELETON.indices(("Head", "Neck", "Chest", "Spine")) if j in P)
         up = _unit(P[top] - pos("Hips"))
@@ -350,17 +366,17 @@ class Retargeter:
             F_user = _frame(d_user, semantic[sem], fallback[sem])
             F_loc = _frame(d_loc, np.array(axis), np.array(axis))
             C[j] = F_user @ F_loc.T
-        return C, scale, "aligned"
+        return C, _standing(C, pos, leg_c), "aligned"
 
     def _direction(self, j: int, P: dict, canon: np.ndarray, axes: np.ndarray):
         """(rig direction, canonical local direction) of joint j's bone in the rest pose."""
         bj = self.bone_of_joint
-        c = _PRIMARY_CHILD[j]
-        while c >= 0 and c not in P:
-            c = _PRIMARY_CHILD[c]
         a = j
         while a >= 0 and a not in P:
             a = SKELETON.parents[a]
+        c = _PRIMARY_CHILD[j]
+        while c >= 0 and (c not in P or (a >= 0 and np.linalg.norm(P[c] - P[a]) < 1e-9)):
+            c = _PRIMARY_CHILD[c]   # unmapped, or its head on this one's (a Spine starting at the Hips head)
         if c >= 0 and a >= 0 and np.linalg.norm(P[c] - P[a]) > 1e-9:
             return P[c] - P[a], canon[c] - canon[a]
         if j not in P:
@@ -440,11 +456,15 @@ class Retargeter:
 
     def points_to_canonical(self, points: np.ndarray) -> np.ndarray:
         """(..., 3) Blender world positions -> internal canonical positions (metres, canonical proportions)."""
-        return from_blender(np.asarray(points, dtype=np.float64)) * self.scale
+        return from_blender(np.asarray(points, dtype=np.float64)) * self.scale + self._lift
 
     def points_from_canonical(self, points: np.ndarray) -> np.ndarray:
         """(..., 3) internal canonical positions -> Blender world positions."""
-        return to_blender(np.asarray(points, dtype=np.float64) / self.scale)
+        return to_blender((np.asarray(points, dtype=np.float64) - self._lift) / self.scale)
+
+    @property
+    def _lift(self) -> np.ndarray:
+        return np.array([0.0, self.floor_offset, 0.0])
 
     def armature_points_to_canonical(self, points: np.ndarray) -> np.ndarray:
         """(..., 3) positions in the armature object's space -> internal canonical positions."""

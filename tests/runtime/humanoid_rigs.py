@@ -80,11 +80,12 @@ NUMBERED = "numbered"
 
 
 def humanoid(naming: str = "b_lr", leg_scale: float = 1.0, arm_down_deg: float = 0.0, ankle_raise: float = 0.0,
-             extras: bool = True, seed: int = 0):
+             extras: bool = True, seed: int = 0, hips_raise: float = 0.0):
     """-> (bones: list of (name, parent, head (3,), tail (3,)), joint -> bone name).
 
     leg_scale: thigh and shin lengths times this; arm_down_deg: 0 = T-pose, 45 = A-pose (legs then spread
-    5 degrees too); ankle_raise: metres added to the ankle height (longer foot drop to the toes).
+    5 degrees too); ankle_raise: metres added to the ankle height (longer foot drop to the toes); hips_raise:
+    metres the Hips bone's head sits above the training skeleton's (above the hip joints, as in game rigs).
     """
     up, fwd = np.array([0.0, 0.0, 1.0]), np.array([0.0, -1.0, 0.0])
     bones, joint_name = [], {}
@@ -98,6 +99,7 @@ def humanoid(naming: str = "b_lr", leg_scale: float = 1.0, arm_down_deg: float =
     spread = np.radians(5.0 if arm_down_deg else 0.0)
     ankle_z = 0.035 + 0.075 + ankle_raise
     leg_dir = lambda x: np.array([x * np.sin(spread), 0.0, -np.cos(spread)])  # noqa: E731
+    hip_drop += hips_raise
     hips_z = ankle_z + hip_drop + (thigh + shin) * np.cos(spread)
     hips = np.array([0.0, 0.0, hips_z])
     add("root", None, [0, 0, 0], [0, 0.25, 0])

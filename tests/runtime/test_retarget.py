@@ -6,6 +6,7 @@ import pytest
 
 from model_runtime import motion, quat, rigs
 from model_runtime.errors import InputError
+from model_runtime.floor import STANCE_ANKLE_HEIGHT
 from model_runtime.retarget import (CANONICAL_HIP_HEIGHT, TWIST_AXES, Retargeter, RigRest, basis_from_pose,
                                     pose_from_basis)
 from model_runtime.skeleton import SKELETON, to_blender
@@ -215,14 +216,21 @@ def test_object_transform_does_not_change_world_motion(walk):
     assert rt0.scale == pytest.approx(rt1.scale)
 
 
-def test_scale_is_the_hip_height_ratio():
+def test_scale_stands_the_rest_ankles_on_the_canonical_floor():
+    """The rest pose read back: ankles at the canonical planted height, hips at the reference pose's height
+    above them; twice the size (or half the object scale) halves the scale and keeps the canonical pose."""
     rr, rm = tpose_rig(size=2.0)
     rt = Retargeter(rm, rr)
-    hips_z = MIXAMO_TPOSE[1][2][2] * 2.0
-    lowest = min(h[2] for n, _, h, _ in MIXAMO_TPOSE if "Foot" in n or "ToeBase" in n) * 2.0
-    assert rt.scale == pytest.approx(CANONICAL_HIP_HEIGHT / (hips_z - lowest))
+    local, hips = rt.to_canonical(rr.rest_matrices[None])
+    wp, _ = quat.fk(local, hips, SKELETON.offsets, SKELETON.parents)
+    ankles = wp[0, SKELETON.indices(("Foot_L", "Foot_R")), 1]
+    assert ankles.mean() == pytest.approx(STANCE_ANKLE_HEIGHT, abs=1e-9)
+    rr1, _ = tpose_rig(size=1.0)
+    assert Retargeter(rm, rr1).scale == pytest.approx(2.0 * rt.scale)
     rr2, _ = tpose_rig(size=2.0, obj=object_matrix(scale=0.5))
-    assert Retargeter(rm, rr2).scale == pytest.approx(CANONICAL_HIP_HEIGHT / (hips_z - lowest) * 2.0)
+    rt2 = Retargeter(rm, rr2)
+    assert rt2.scale == pytest.approx(2.0 * rt.scale)
+    np.testing.assert_allclose(rt2.to_canonical(rr2.rest_matrices[None])[1], hips, atol=1e-9)
 
 
 def test_unmapped_joints_hold_their_reference_pose():

@@ -1,0 +1,42 @@
+"""Where a rig's floor is in the canonical frame: scale and height offset that put its rest feet on the
+canonical floor the model was trained on.
+
+    StandingFit(scale, offset)              canonical = from_blender(world) * scale + (0, offset, 0)
+    standing_fit(rig_hips_y, rig_ankle_y, rig_leg_length, canon_hips_to_ankle_y) -> StandingFit | None
+
+The rig's rest pose stands with its feet flat on its floor.  Its rest ankles (the Foot joints) map to
+:data:`STANCE_ANKLE_HEIGHT`, where the training skeleton's ankles are while its feet are planted, and its
+rest Hips to the canonical reference pose's Hips standing on them.  So the keys of a rig standing like its
+rest pose reach the model with the feet on its floor, whatever the rig's proportions, ankle height or Hips
+bone placement (a Hips bone well above the hip joints, common in game rigs, used to put the canonical feet
+below the floor: the model lifted them, and the rig hovered in the gap).
+"""
+from __future__ import annotations
+
+import dataclasses
+
+STANCE_ANKLE_HEIGHT = 0.117
+"""Height (m) of the training skeleton's ankles (Foot joints) above its floor while a foot is planted (median
+over contact frames of the training takes; checked by tests/runtime/test_retarget_floor.py)."""
+
+MIN_STANDING_FRACTION = 0.5
+"""Rest hips less than this fraction of the rig's leg length above its rest ankles: the rest pose does not
+stand (no fit; the caller falls back to a leg-length scale on the world floor)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class StandingFit:
+    scale: float    # canonical metres per rig world unit
+    offset: float   # canonical height of the rig's world z = 0
+
+
+def standing_fit(rig_hips_y: float, rig_ankle_y: float, rig_leg_length: float,
+                 canon_hips_to_ankle_y: float) -> StandingFit | None:
+    """Rest heights (internal frame, world units) of the Hips head and the mean ankle, the rig's mean leg length
+    (Hips head to ankle along the chain), and the canonical reference pose's Hips-above-ankles height (m)
+    -> the fit, or None when the rest pose does not stand."""
+    rise = rig_hips_y - rig_ankle_y
+    if canon_hips_to_ankle_y <= 0 or rise < MIN_STANDING_FRACTION * rig_leg_length:
+        return None
+    scale = canon_hips_to_ankle_y / rise
+    return StandingFit(scale, STANCE_ANKLE_HEIGHT - rig_ankle_y * scale)
