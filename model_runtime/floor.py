@@ -3,6 +3,9 @@ canonical floor the model was trained on.
 
     StandingFit(scale, offset)              canonical = from_blender(world) * scale + (0, offset, 0)
     standing_fit(rig_hips_y, rig_ankle_y, rig_leg_length, canon_hips_to_ankle_y) -> StandingFit | None
+    foot_clearance(ankle_y, toe_y) -> (..., 2)   how far each foot's lowest part is above the canonical floor
+    keys_floor(key_world_positions) -> float | None   the floor the keys stand on (canonical height)
+    planted_ankle_heights(ankle_y, toe_y, floor) -> (..., 2)  ankle heights that put each foot on that floor
 
 The rig's rest pose stands with its feet flat on its floor.  Its rest ankles (the Foot joints) map to
 :data:`STANCE_ANKLE_HEIGHT`, where the training skeleton's ankles are while its feet are planted, and its
@@ -15,9 +18,20 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
+from .skeleton import FOOT_JOINTS, TOE_JOINTS
+
 STANCE_ANKLE_HEIGHT = 0.117
 """Height (m) of the training skeleton's ankles (Foot joints) above its floor while a foot is planted (median
 over contact frames of the training takes; checked by tests/runtime/test_retarget_floor.py)."""
+
+STANCE_TOE_HEIGHT = 0.042
+"""Height (m) of the training skeleton's Toes joints above its floor while a foot is planted (median, as above)."""
+
+KEY_STANDS = 0.05
+"""A key whose lower foot is within this (m) of the canonical floor stands on a floor; keys that both lift
+their feet higher (a jump) give no floor, and the planted feet are then left where the model puts them."""
 
 MIN_STANDING_FRACTION = 0.5
 """Rest hips less than this fraction of the rig's leg length above its rest ankles: the rest pose does not
@@ -40,3 +54,23 @@ def standing_fit(rig_hips_y: float, rig_ankle_y: float, rig_leg_length: float,
         return None
     scale = canon_hips_to_ankle_y / rise
     return StandingFit(scale, STANCE_ANKLE_HEIGHT - rig_ankle_y * scale)
+
+
+def foot_clearance(ankle_y, toe_y):
+    """Ankle and Toes joint heights (..., 2) (L, R) -> (..., 2) height of each foot's lowest part above the
+    canonical floor: 0 when the foot stands flat, the heel or the toes touching."""
+    return np.minimum(np.asarray(ankle_y) - STANCE_ANKLE_HEIGHT, np.asarray(toe_y) - STANCE_TOE_HEIGHT)
+
+
+def keys_floor(key_positions) -> float | None:
+    """World joint positions (K, J, 3) of the keys -> the canonical floor height they stand on (the lowest
+    clearance of a standing key's lower foot), or None when no key stands."""
+    p = np.asarray(key_positions, np.float64)
+    clear = foot_clearance(p[:, FOOT_JOINTS, 1], p[:, TOE_JOINTS, 1]).min(axis=1)   # (K,)
+    standing = clear[np.abs(clear) < KEY_STANDS]
+    return float(standing.min()) if len(standing) else None
+
+
+def planted_ankle_heights(ankle_y, toe_y, floor: float):
+    """(..., 2) ankle heights that move each foot vertically until its lowest part is on ``floor``."""
+    return np.asarray(ankle_y) - (foot_clearance(ankle_y, toe_y) - floor)

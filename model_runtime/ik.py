@@ -1,14 +1,16 @@
 """Foot IK from the predicted contacts (docs/features.md §Foot IK): analytic two-bone leg IK + foot locking.
 
 Post-pass over a generated 30 Hz motion. A foot whose smoothed contact is above the
-threshold is locked where it planted (its ankle's world position); when the contact
-ends, the lock's offset decays smoothly. The IK is faded out near both keys (zero on
+threshold is locked where it planted (its ankle's world position; with a floor, at the
+height that puts the foot's lowest part on it); when the contact ends, the lock's
+offset decays smoothly. The IK is faded out near both keys (zero on
 the two frames next to each key) so the landing conditions still hold.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from . import floor as floor_heights
 from . import quat
 from .kinematics import cross, unit
 from .skeleton import LEG_CHAINS, SKELETON
@@ -75,11 +77,12 @@ def two_bone_ik(a, b, c, target, Ra, Rb, bend_hint, eps=1e-4):
     return r20 @ Ra, r20 @ r1 @ Rb
 
 
-def lock_targets(ankle, contact, threshold=0.5, release=0.5, max_offset=0.2):
+def lock_targets(ankle, contact, threshold=0.5, release=0.5, max_offset=0.2, planted_y=None):
     """Ankle targets from contacts: locked while contact > threshold, offset decaying by ``release``/frame after.
 
     A lock further than ``max_offset`` metres from the foot (the model moves the foot: its contact was wrong)
     is released too. ankle (K, F, 3) ankle world positions, contact (K, F) smoothed contacts -> targets (K, F, 3).
+    planted_y (K, F): height a locked ankle is held at (its foot on the floor); None: where it planted.
     """
     out = np.empty_like(np.asarray(ankle, dtype=np.float64))
     locked = np.zeros(ankle.shape[1], bool)
@@ -93,9 +96,34 @@ def lock_targets(ankle, contact, threshold=0.5, release=0.5, max_offset=0.2):
         on = contact_on & ~blocked
         start = on & ~locked
         lock[start] = ankle[t][start] + offset[start]      # plant where the foot is shown now
+        if planted_y is not None:
+            lock[on, 1] = planted_y[t][on]
         offset = np.where(on[:, None], lock - ankle[t], offset * (1.0 - release))
         out[t] = ankle[t] + offset
         locked = on
+    return out
+
+
+def reachable_targets(hip, ankle, targets, lengths, knee=0.9):
+    """Targets (..., 3) a leg reaches exactly (within max(knee * length, its current hip-ankle distance)):
+    an unreachable target keeps its height and slides horizontally toward the ankle until reachable, so a
+    lock left behind by the moving hips lets the foot slide on the floor instead of lifting it off.
+    hip, ankle, targets (..., 3); lengths (...) thigh + shin."""
+    k = np.maximum(knee * lengths, np.linalg.norm(ankle - hip, axis=-1))
+    dy = targets[..., 1] - hip[..., 1]
+    r2 = np.maximum(k ** 2 - dy ** 2, 0.0)
+    u = (ankle - hip)[..., [0, 2]]
+    v = (targets - ankle)[..., [0, 2]]
+    a = np.sum(v * v, -1)
+    b = 2.0 * np.sum(u * v, -1)
+    c = np.sum(u * u, -1) - r2
+    root = (-b + np.sqrt(np.maximum(b * b - 4.0 * a * c, 0.0))) / np.maximum(2.0 * a, 1e-12)
+    alpha = np.where(c <= 0.0, np.clip(root, 0.0, 1.0), 0.0)
+    out = np.array(targets, dtype=np.float64, copy=True)
+    inside = np.linalg.norm(targets - hip, axis=-1) <= k
+    slid = ankle[..., [0, 2]] + alpha[..., None] * v
+    out[..., 0] = np.where(inside, targets[..., 0], slid[..., 0])
+    out[..., 2] = np.where(inside, targets[..., 2], slid[..., 1])
     return out
 
 
@@ -114,9 +142,10 @@ def fade_weights(times, duration, fade_s, guard_frames=2, dt=1.0 / 30.0):
 
 
 def apply_foot_ik(local_rot, hips_pos, contacts, times, duration, root_fwd, fade_s=0.2, threshold=0.5,
-                  release=0.5, max_offset=0.2):
+                  release=0.5, max_offset=0.2, floor=None):
     """Foot-locking leg IK over a motion: local_rot (K, J, 4), hips (K, 3), contacts (K, 5), times (K,),
-    root_fwd (K, 3) facing (the knee's bend hint). Returns a new local_rot (K, J, 4); Hips untouched."""
+    root_fwd (K, 3) facing (the knee's bend hint). Returns a new local_rot (K, J, 4); Hips untouched.
+    floor: canonical floor height (``floor.keys_floor``) the locked feet stand on; None: no floor."""
     K = len(local_rot)
     if K == 0:
         return local_rot
@@ -124,7 +153,15 @@ def apply_foot_ik(local_rot, hips_pos, contacts, times, duration, root_fwd, fade
     chains = np.array(LEG_CHAINS)                      # (2, 3) hip, knee, ankle
     ankle = wp[:, chains[:, 2]]                        # (K, 2, 3)
     foot_c = contacts[:, list(FOOT_CONTACTS)]
-    targets = lock_targets(ankle, foot_c, threshold, release, max_offset)
+    planted_y = None
+    if floor is not None:
+        toes = wp[:, [SKELETON.children(c[2])[0] for c in LEG_CHAINS], 1]
+        planted_y = floor_heights.planted_ankle_heights(ankle[..., 1], toes, floor)
+    targets = lock_targets(ankle, foot_c, threshold, release, max_offset, planted_y)
+    if floor is not None:
+        lengths = np.array([np.linalg.norm(SKELETON.offsets[c[1]]) + np.linalg.norm(SKELETON.offsets[c[2]])
+                            for c in LEG_CHAINS])
+        targets = reachable_targets(wp[:, chains[:, 0]], ankle, targets, np.broadcast_to(lengths, ankle.shape[:2]))
     w = fade_weights(times, duration, fade_s)
     targets = ankle + (targets - ankle) * w[:, None, None]
     move = np.linalg.norm(targets - ankle, axis=-1) > 1e-7          # (K, 2)

@@ -16,7 +16,7 @@ import os
 
 import numpy as np
 
-from . import motion, quat
+from . import floor, motion, quat
 from .errors import InferenceError, InputError
 from .gapsetup import build_setup, validate
 from .ik import apply_foot_ik
@@ -28,6 +28,12 @@ from .rollout import DT, rollout
 from .session import ModelSession
 from .skeleton import FPS, SKELETON
 from .types import FillOptions, GapRequest, GapResult
+
+
+def _keys_floor(c) -> float | None:
+    """Canonical floor height the gap's two keys stand on (None when neither stands)."""
+    keys = [quat.fk(q, p, SKELETON.offsets, SKELETON.parents)[0] for q, p in ((c.q0, c.p0), (c.q1, c.p1))]
+    return floor.keys_floor(np.stack(keys))
 
 
 class Inbetweener:
@@ -110,7 +116,7 @@ class Inbetweener:
             landed = (rot, hips)
             if c.foot_ik:
                 rot = apply_foot_ik(rot, hips, contacts, times, c.duration, r.root_fwd, opts.ik_fade_s,
-                                    opts.ik_threshold, opts.ik_release, opts.ik_max_offset)
+                                    opts.ik_threshold, opts.ik_release, opts.ik_max_offset, _keys_floor(c))
         key_c = [motion.contact_labels(quat.fk(q, p, SKELETON.offsets, SKELETON.parents)[0][None],
                                        np.zeros((1, SKELETON.n_joints, 3)))[0] for q, p in ((c.q0, c.p0), (c.q1, c.p1))]
         src_t = np.concatenate([[0.0], times, [c.duration]])

@@ -114,6 +114,9 @@ tests/runtime/test_retarget_stance.py).  A rig's rest feet, flat on its floor, u
 
 FEET_MODES = ("aligned", "stance")
 
+SAME_POINT = 1e-5
+"""Bone heads closer than this fraction of the rig's size are one point (Blender stores float32)."""
+
 LEAF_AXIS_MAX_ANGLE = np.radians(60.0)
 """A leaf bone's own axis (head -> tail) is trusted as its direction only within this angle of the
 direction its parent continues in (FBX imports often have tails pointing anywhere)."""
@@ -374,10 +377,11 @@ class Retargeter:
         a = j
         while a >= 0 and a not in P:
             a = SKELETON.parents[a]
+        eps = SAME_POINT * max(float(np.ptp(np.stack(list(P.values())), axis=0).max()), 1e-12)
         c = _PRIMARY_CHILD[j]
-        while c >= 0 and (c not in P or (a >= 0 and np.linalg.norm(P[c] - P[a]) < 1e-9)):
+        while c >= 0 and (c not in P or (a >= 0 and np.linalg.norm(P[c] - P[a]) < eps)):
             c = _PRIMARY_CHILD[c]   # unmapped, or its head on this one's (a Spine starting at the Hips head)
-        if c >= 0 and a >= 0 and np.linalg.norm(P[c] - P[a]) > 1e-9:
+        if c >= 0 and a >= 0 and np.linalg.norm(P[c] - P[a]) > eps:
             return P[c] - P[a], canon[c] - canon[a]
         if j not in P:
             return None, None

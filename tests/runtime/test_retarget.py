@@ -7,7 +7,7 @@ import pytest
 from model_runtime import motion, quat, rigs
 from model_runtime.errors import InputError
 from model_runtime.floor import STANCE_ANKLE_HEIGHT
-from model_runtime.retarget import (CANONICAL_HIP_HEIGHT, TWIST_AXES, Retargeter, RigRest, basis_from_pose,
+from model_runtime.retarget import (TWIST_AXES, Retargeter, RigRest, basis_from_pose,
                                     pose_from_basis)
 from model_runtime.skeleton import SKELETON, to_blender
 from tests.runtime.rig_fixtures import (MIXAMO_TPOSE, imported_bvh_pose, imported_bvh_rig, load_fixture, make_rest,

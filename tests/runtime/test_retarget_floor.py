@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from model_runtime import bvh, motion, quat, rigs
-from model_runtime.floor import STANCE_ANKLE_HEIGHT
+from model_runtime.floor import STANCE_ANKLE_HEIGHT, STANCE_TOE_HEIGHT, foot_clearance, keys_floor
+from model_runtime.ik import reachable_targets
 from model_runtime.retarget import Retargeter, RigRest
 from model_runtime.rigs import RigGeometry
 from model_runtime.skeleton import SKELETON
@@ -36,12 +37,39 @@ def _planted(take):
     return m, masks
 
 
-def test_stance_ankle_height_is_the_training_takes_median():
-    heights = []
+def test_stance_heights_are_the_training_takes_medians():
+    ankles, toes = [], []
     for take in TAKES:
         m, masks = _planted(take)
-        heights += [m.world_pos[c, SKELETON.index(f"Foot_{s}"), 1] for s, c in masks.items()]
-    assert np.median(np.concatenate(heights)) == pytest.approx(STANCE_ANKLE_HEIGHT, abs=0.002)
+        ankles += [m.world_pos[c, SKELETON.index(f"Foot_{s}"), 1] for s, c in masks.items()]
+        toes += [m.world_pos[c, SKELETON.index(f"Toes_{s}"), 1] for s, c in masks.items()]
+    assert np.median(np.concatenate(ankles)) == pytest.approx(STANCE_ANKLE_HEIGHT, abs=0.002)
+    assert np.median(np.concatenate(toes)) == pytest.approx(STANCE_TOE_HEIGHT, abs=0.002)
+
+
+def test_keys_floor_is_where_standing_keys_stand():
+    m, _ = _planted("walk.bvh")
+    keys = m.world_pos[[0, 40]]
+    floor = keys_floor(keys)
+    clear = foot_clearance(keys[:, [SKELETON.index("Foot_L"), SKELETON.index("Foot_R")], 1],
+                           keys[:, [SKELETON.index("Toes_L"), SKELETON.index("Toes_R")], 1])
+    assert floor == pytest.approx(clear.min(axis=1).min()) and abs(floor) < 0.02
+    lifted = keys + np.array([0.0, 0.2, 0.0])            # both keys in the air: no floor to hold the feet on
+    assert keys_floor(lifted) is None
+    assert keys_floor(keys + np.array([0.0, 0.03, 0.0])) == pytest.approx(floor + 0.03)   # a raised floor
+
+
+def test_unreachable_lock_slides_at_its_height():
+    hip = np.array([[0.0, 0.9, 0.0]])
+    ankle = np.array([[0.0, 0.1, 0.1]])
+    lengths = np.array([0.8])
+    near = np.array([[0.0, 0.12, 0.15]])                  # reachable: unchanged
+    np.testing.assert_array_equal(reachable_targets(hip, ankle, near, lengths), near)
+    far = np.array([[0.0, 0.1, -0.5]])                    # a lock left 50 cm behind the hips
+    out = reachable_targets(hip, ankle, far, lengths)
+    reach = max(0.9 * 0.8, float(np.linalg.norm(ankle - hip)))
+    assert out[0, 1] == far[0, 1] and out[0, 0] == 0.0
+    assert np.linalg.norm(out - hip) == pytest.approx(reach) and ankle[0, 2] > out[0, 2] > far[0, 2]
 
 
 def _rig(kind: str, y_up: bool):
