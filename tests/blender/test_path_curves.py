@@ -32,13 +32,20 @@ def mixamo(addon):
     return rb.keyed_mixamo()
 
 
+def floor_z(ob) -> float:
+    """World height of the rig's floor: where the retargeter puts the model's floor (canonical y = 0)."""
+    from phasebetween_addon import armature_io
+
+    return float(armature_io.retargeter_for(ob, armature_io.describe_rig(ob)).points_from_canonical(np.zeros(3))[2])
+
+
 def key_roots(ob) -> np.ndarray:
     """(2, 3) world hips at the two keys, projected on the floor."""
     out = []
     for f in (rb.KEY_A, rb.KEY_B):
         bpy.context.scene.frame_set(f)
         p = rb.bone_points(ob, [rb.PREFIX + "Hips"])[0, 0]
-        out.append((p[0], p[1], 0.0))
+        out.append((p[0], p[1], floor_z(ob)))
     bpy.context.scene.frame_set(rb.KEY_A)
     return np.array(out)
 
@@ -109,9 +116,9 @@ def _distance_to_polyline(points: np.ndarray, line: np.ndarray) -> np.ndarray:
     return np.linalg.norm(points[:, None] - closest, axis=-1).min(axis=1)
 
 
-def _flat(p):
+def _flat(p, z=0.0):
     q = np.array(p, float)
-    q[..., 2] = 0.0
+    q[..., 2] = z
     return q
 
 
@@ -145,13 +152,13 @@ def test_curve_is_sampled_in_world_space_by_arc_length(mixamo, model, tiny_model
     request = _run(mixamo, model, tiny_model, curve, 1.0)
     path = _request_path_world(mixamo, request)
     np.testing.assert_allclose(path[[0, -1]], roots, atol=1e-6)       # runs from root to root, on the floor
-    assert np.abs(path[:, 2]).max() < 1e-9
+    assert np.abs(path[:, 2] - roots[0, 2]).max() < 1e-9
     spacing = np.linalg.norm(np.diff(path, axis=0), axis=-1)
     assert spacing.std() / spacing.mean() < 0.01                       # even arc length
-    blender = _flat(_blender_curve_world(curve))
+    blender = _flat(_blender_curve_world(curve), roots[0, 2])
     np.testing.assert_allclose(blender[[0, -1]], roots, atol=1e-5)     # the test's curve really ends on the roots
     assert _distance_to_polyline(path, blender).max() < 2e-3
-    exact = _flat(_clamped_bspline(ctrl)) if kind == "NURBS" else None
+    exact = _flat(_clamped_bspline(ctrl), roots[0, 2]) if kind == "NURBS" else None
     if exact is not None:
         assert _distance_to_polyline(path, exact).max() < 2e-3
     straight = _distance_to_polyline(path, roots)
