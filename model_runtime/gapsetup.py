@@ -153,6 +153,14 @@ def _initial_phases(value, where) -> np.ndarray | None:
     return np.concatenate([p, np.zeros((tr.SAMPLES - len(p),) + p.shape[1:])])
 
 
+def stretched(c: CleanRequest, scale: float) -> CleanRequest:
+    """The request told ``scale`` times its duration (a timing candidate, see :mod:`.timing`)."""
+    if scale == 1.0:
+        return c
+    d = c.duration * scale
+    return dataclasses.replace(c, duration=d, steps=max(1, int(math.ceil(d * FPS - 1e-6)) - 1))
+
+
 def _ground(p):
     g = np.array(p, dtype=np.float64, copy=True)
     g[..., 1] = 0.0

@@ -16,15 +16,16 @@ import os
 
 import numpy as np
 
-from . import floor, motion, quat
+from . import floor, motion, quat, timing
 from .errors import InferenceError, InputError
-from .gapsetup import build_setup, validate
+from .gapsetup import build_setup, stretched, validate
 from .ik import apply_foot_ik
 from .kinematics import local_from_world
 from .landing import land
 from .plausibility import check_plausible
 from .resample import resample
 from .rollout import DT, rollout
+from .phase_init import PhaseInitializer, path_beside
 from .session import ModelSession
 from .skeleton import FPS, SKELETON
 from .types import FillOptions, GapRequest, GapResult
@@ -43,8 +44,10 @@ class Inbetweener:
     max_gap_s: the longest gap accepted; options: the default :class:`FillOptions`.
     """
 
-    def __init__(self, session: ModelSession, options: FillOptions | None = None):
+    def __init__(self, session: ModelSession, options: FillOptions | None = None,
+                 phase_init: PhaseInitializer | None = None):
         self.session = session
+        self.phase_init = phase_init
         self.styles: tuple[str, ...] = tuple(session.styles)
         if not session.weights_verified:  # no weights hash to check: probe its outputs instead
             check_plausible(session.run, self.styles, f"model {session.path.name}")
@@ -56,8 +59,12 @@ class Inbetweener:
     def load(cls, path: str | os.PathLike | None = None, threads: int = 2,
              options: FillOptions | None = None) -> "Inbetweener":
         """Load and check a model (None = the shipped model): its contract, then its weights hash, or for a
-        model without one a plausibility probe. Raises ModelError / RuntimeUnavailableError."""
-        return cls(ModelSession(path, threads=threads), options)
+        model without one a plausibility probe; and the phase initializer beside it, if any.
+        Raises ModelError / RuntimeUnavailableError."""
+        session = ModelSession(path, threads=threads)
+        init_path = path_beside(session.path)
+        init = PhaseInitializer(init_path, threads=1) if init_path.is_file() else None
+        return cls(session, options, init)
 
     def fill(self, requests: list[GapRequest], fps: float, progress=None,
              options: FillOptions | None = None) -> list[GapResult]:
@@ -87,16 +94,38 @@ class Inbetweener:
         requests = list(requests)
         clean = [validate(r, i, fps, self.styles, self.max_gap_s) for i, r in enumerate(requests)]
         run_idx = [i for i, c in enumerate(clean) if c.steps > 0]
-        setups = [build_setup(clean[i], self.styles) for i in run_idx]
-        rolled = dict(zip(run_idx, rollout(self.session.run, setups, opts, progress)))
-        bad = [i for i, r in rolled.items() if not r.finite]
+        scales = tuple(float(x) for x in opts.time_scales) or (1.0,)
+        cand = [(i, sc) for i in run_idx for sc in scales]
+        setups = [build_setup(stretched(clean[i], sc), self.styles) for i, sc in cand]
+        init = self.phase_init.predict if (opts.phase_init and self.phase_init is not None) else None
+        rolled = rollout(self.session.run, setups, opts, progress, phase_init=init)
+        bad = sorted({i for (i, _), r in zip(cand, rolled) if not r.finite})
         if bad:
             raise InferenceError(f"the model produced invalid values (NaN/inf) for gap(s) {bad}; nothing was "
                                  "changed. Try keys closer together, a shorter gap or another style.")
+        by_gap: dict[int, list] = {}
+        for (i, sc), r in zip(cand, rolled):
+            by_gap.setdefault(i, []).append(self._candidate(clean[i], sc, r))
         out = []
         for i, c in enumerate(clean):
-            out.append(self._finish(c, rolled.get(i), fps, opts, i))
+            cs = by_gap.get(i)
+            best = None
+            if cs:
+                best = cs[timing.choose([x["cost"] for x in cs], [x["scale"] for x in cs], opts.timing_preference)]
+            out.append(self._finish(c, best, fps, opts, i))
         return out
+
+    @staticmethod
+    def _candidate(c, scale: float, r) -> dict:
+        """One rollout (told duration scale * T) on the real frames: local rot, hips, contacts, facing, cost."""
+        L = local_from_world(r.R)
+        rot = quat.unroll(np.concatenate([c.q0[None], quat.from_matrix(L)]), axis=0)[1:]
+        hips, contacts, fwd = r.hips, r.contacts, r.root_fwd
+        if scale != 1.0:
+            rot, hips, contacts, fwd = timing.retime(scale, rot, hips, contacts, fwd, (c.q0, c.p0, c.q1, c.p1),
+                                                     c.duration, c.steps, DT)
+        return {"scale": scale, "rot": rot, "hips": hips, "contacts": contacts, "root_fwd": fwd,
+                "cost": timing.timing_cost(hips, c.p0, c.p1)}
 
     def _finish(self, c, r, fps, opts: FillOptions, index: int):
         K = c.steps
@@ -107,15 +136,13 @@ class Inbetweener:
             contacts = np.zeros((0, len(SKELETON.contact_joints)))
             raw = landed = (rot, hips)
         else:
-            L = local_from_world(r.R)
-            rot = quat.unroll(np.concatenate([c.q0[None], quat.from_matrix(L)]), axis=0)[1:]
-            hips, contacts = r.hips, r.contacts
+            rot, hips, contacts = r["rot"], r["hips"], r["contacts"]
             raw = (rot, hips)
             if opts.landing:
                 rot, hips = land(rot, hips, times, c.q0, c.p0, c.q1, c.p1, c.duration, opts.landing_window_s, FPS)
             landed = (rot, hips)
             if c.foot_ik:
-                rot = apply_foot_ik(rot, hips, contacts, times, c.duration, r.root_fwd, opts.ik_fade_s,
+                rot = apply_foot_ik(rot, hips, contacts, times, c.duration, r["root_fwd"], opts.ik_fade_s,
                                     opts.ik_threshold, opts.ik_release, opts.ik_max_offset, _keys_floor(c))
         key_c = [motion.contact_labels(quat.fk(q, p, SKELETON.offsets, SKELETON.parents)[0][None],
                                        np.zeros((1, SKELETON.n_joints, 3)))[0] for q, p in ((c.q0, c.p0), (c.q1, c.p1))]
@@ -134,5 +161,6 @@ class Inbetweener:
         result = GapResult(local_rot=q, hips_pos=p, contacts=cc, times_s=t_out)
         debug = {"times": times, "raw": raw, "landed": landed, "final": (rot, hips), "contacts": contacts,
                  "keys": (c.q0, c.p0, c.q1, c.p1), "duration": c.duration,
-                 "root_fwd": None if r is None else r.root_fwd}
+                 "root_fwd": None if r is None else r["root_fwd"],
+                 "time_scale": 1.0 if r is None else r["scale"]}
         return result, debug

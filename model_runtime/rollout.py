@@ -24,6 +24,7 @@ from . import blend, phase
 from . import trajectory as tr
 from .codec import CONTACTS_OUT, PHASE_OUT, InputWriter, decode_pose, decode_root, decode_traj, yaw_matrix
 from .features import PAST_KEYS, PHASE_CHANNELS
+from .phase_init import buffer_from_keys
 from .kinematics import fk_positions, horizontal_unit, look_matrix, slerp_dir
 from .skeleton import FPS, HIPS
 from .types import FillOptions
@@ -70,11 +71,13 @@ class RolloutResult:
 
 
 def rollout(run, setups: list[GapSetup], options: FillOptions = FillOptions(), progress=None,
-            interpolate_phase: bool = False) -> list[RolloutResult]:
+            interpolate_phase: bool = False, phase_init=None) -> list[RolloutResult]:
     """Run every gap to its end. run: X (B, INPUT.size) float32 -> Y (B, OUTPUT.size).
 
-    interpolate_phase: also refill the phase samples between the future keys
-    (docs/features.md §Buffer interpolation). They are never read:
+    phase_init: optional X (B, INPUT.size) -> P (B, 13, C, 3) (a :class:`.phase_init.PhaseInitializer`'s
+    ``predict``): the phase buffer of the first step is filled from its prediction instead of zeros.
+
+    interpolate_phase: also refill the phase samples between the future keys (docs/features.md §Buffer interpolation). They are never read:
     the network sees only the 13 keys and only the pivot shifts into the past, so the default skips them.
     """
     if not setups:
@@ -122,13 +125,16 @@ def rollout(run, setups: list[GapSetup], options: FillOptions = FillOptions(), p
             tr.shift(rb)
             if use_path:
                 tr.blend_toward(rb, desired[:m, n + 1:n + 1 + tr.SAMPLES - tr.PIVOT], tau[:m])
-            ph = pbuf[:m, ::tr.KEY_STEP]
             M_e, M_g = yaw_matrix(root_fwd[:m]), M_goal[:m]
-            X = writer.encode(
+            encode = lambda ph: writer.encode(  # noqa: E731
                 m, root_pos=root_pos[:m], M_root=M_e, goal_pos=goal_pos[:m], M_goal=M_g,
                 traj=rb[:, ::tr.KEY_STEP], time_to_target=T[:m] - n * DT, style=style[:m],
                 pos=pos[:m], R=R[:m], vel=vel[:m], target_pos=target_pos[:m], target_fwd=target_fwd[:m],
                 target_up=target_up[:m], contacts=cbuf[:m, ::tr.KEY_STEP], phase=ph[..., 0:2] * ph[..., 2:3])
+            X = encode(pbuf[:m, ::tr.KEY_STEP])
+            if n == 0 and phase_init is not None:
+                pbuf[:m] = buffer_from_keys(phase_init(X))
+                X = encode(pbuf[:m, ::tr.KEY_STEP])
             Y = np.asarray(run(X), dtype=np.float64)
             cbuf[:m, :-1] = cbuf[:m, 1:]
             pbuf[:m, :tr.PIVOT] = pbuf[:m, 1:tr.PIVOT + 1]

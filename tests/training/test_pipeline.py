@@ -302,3 +302,52 @@ def test_the_fine_tuned_export_names_its_base_run_in_metadata_and_card(banks, wo
     card = write_card(out).read_text()
     assert "Fine-tuned from a base run of 2 epochs" in card and "3 epochs in all" in card
     assert "Non-commercial" in card and "Bandai Namco Research Inc." in card
+
+
+# ---------------------------------------------------------------- phase initializer
+PHASE_INIT_ARGS = ["--epochs", "2", "--samples", "4096", "--batch", "256", "--hidden", "32", "--threads", "1"]
+
+
+@pytest.fixture(scope="module")
+def phase_init_run(banks, work):
+    from training import phase_init
+    a = phase_init.parser().parse_args(PHASE_INIT_ARGS)
+    phase_init.train(a, *banks, work / "phase_init")
+    return work / "phase_init"
+
+
+def test_phase_initializer_learns_and_resumes(banks, work, phase_init_run):
+    from training import phase_init
+    hist = json.loads((phase_init_run / "history.json").read_text())
+    assert len(hist["train"]) == 2 and hist["train"][1] < hist["train"][0]
+    assert hist["val"][-1] < hist["val_zero"]          # better than the zero phases the runtime fed before
+    a = phase_init.parser().parse_args(PHASE_INIT_ARGS)
+    resumed = work / "phase_init_resumed"
+    phase_init.train(phase_init.parser().parse_args(PHASE_INIT_ARGS + ["--stop-after", "1"]), *banks, resumed)
+    assert len(json.loads((resumed / "history.json").read_text())["train"]) == 1
+    phase_init.train(a, *banks, resumed)
+    assert_same_state(torch.load(resumed / "checkpoint.pt", weights_only=False)["model"],
+                      torch.load(phase_init_run / "checkpoint.pt", weights_only=False)["model"])
+
+
+def test_phase_initializer_export_runs_in_the_runtime(banks, work, phase_init_run, exported):
+    """The exported initializer beside a model is loaded by Inbetweener.load and changes the first step's phases."""
+    from model_runtime import Inbetweener, phase_init as rt_phase_init
+    from model_runtime.types import FillOptions, GapRequest
+    from training import phase_init
+    folder = work / "with_init"
+    folder.mkdir()
+    shutil.copy(exported, folder / "model.onnx")
+    phase_init.export(phase_init_run, folder / rt_phase_init.FILE)
+    ib = Inbetweener.load(folder / "model.onnx", threads=1)
+    assert ib.phase_init is not None
+    X = banks[1].sample(np.random.default_rng(5), 4)[0]
+    P = ib.phase_init.predict(X)
+    assert P.shape == (4, FT.TRAJ_KEYS, FT.PHASE_CHANNELS, 3) and np.isfinite(P).all()
+    buf = rt_phase_init.buffer_from_keys(P)
+    np.testing.assert_allclose(buf[:, ::FT.KEY_STEP, :, 2], np.linalg.norm(P[..., :2], axis=-1), atol=1e-9)
+    q = np.zeros((FT.J, 4)); q[:, 0] = 1.0
+    req = GapRequest(q, np.array([0.0, 0.9, 0.0]), q, np.array([0.0, 0.9, 1.0]), 1.0)
+    with_init = ib.fill([req], 30.0)[0]
+    without = ib.fill([req], 30.0, options=FillOptions(phase_init=False))[0]
+    assert np.abs(with_init.local_rot - without.local_rot).max() > 1e-6
