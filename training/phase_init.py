@@ -91,7 +91,8 @@ def parser():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--run", default="phase_init")
     ap.add_argument("--out", type=pathlib.Path, default=DEFAULT_OUT)
-    ap.add_argument("--export-only", action="store_true")
+    ap.add_argument("--export-only", action="store_true", help="export runs/<run>/checkpoint.pt only")
+    ap.add_argument("--no-export", action="store_true", help="train only")
     ap.add_argument("--stop-after", type=int, default=None, metavar="N",
                     help="end this invocation once N epochs are done (rerun to resume)")
     return ap
@@ -212,7 +213,7 @@ def main(argv=None):
         bank, vbank = load_banks()
         print(f"{a.run}: banks loaded in {time.time() - t0:.0f} s", flush=True)
         train(a, bank, vbank, rdir)
-        if a.stop_after and a.stop_after < a.epochs:
+        if a.no_export or (a.stop_after and a.stop_after < a.epochs):
             return
     export(rdir, a.out)
 

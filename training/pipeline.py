@@ -1,6 +1,6 @@
 """Run the whole training pipeline in order; every step resumes where it stopped.
 
-    python -m training.pipeline                  # prepare -> PAE + phases -> MoE -> fine-tune -> ONNX (shipped)
+    python -m training.pipeline                  # prepare -> PAE + phases -> MoE -> fine-tune -> ONNX -> phase initializer
     python -m training.pipeline --ablation       # also the no-phase ablation (runs/moe_nophase)
     python -m training.pipeline --dry-run        # print the commands only
 
@@ -17,6 +17,10 @@ Steps (each its own process, so memory is returned between them):
                                                   the runtime has them (zero at a gap's start; see
                                                   ``training/samples.py``)
 5. ``python -m training.export_onnx --run moe_ft`` -> ``phasebetween_addon/models/phasebetween.onnx``
+6. ``python -m training.phase_init --epochs 6 --samples 400000 --threads 2``
+                                                  -> ``runs/phase_init/`` (resumes) and
+                                                  ``phasebetween_addon/models/phase_init.onnx``: the starting
+                                                  phases of a gap, predicted from its keys
 
 Interrupt it at any time and run the same command again.
 """
@@ -56,8 +60,11 @@ def commands(a) -> list[list[str]]:
     steps = [prep, pae, py + ["training.train_moe"] + moe, py + ["training.train_moe"] + fine_tune]
     if a.ablation:
         steps.append(py + ["training.train_moe", "--zero-phase"] + moe)
-    if not a.skip_export:
-        steps.append(py + ["training.export_onnx", "--run", FINE_TUNE_RUN])
+    init = py + ["training.phase_init", "--epochs", "6", "--samples", "400000", "--threads", str(a.threads)]
+    if a.skip_export:
+        steps.append(init + ["--no-export"])
+    else:
+        steps += [py + ["training.export_onnx", "--run", FINE_TUNE_RUN], init]
     return steps
 
 

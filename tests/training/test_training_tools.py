@@ -50,6 +50,7 @@ def test_pipeline_runs_the_steps_in_order(tmp_path, monkeypatch, capsys):
         "--lr 2.5e-4 --seed 34567 --fresh-share 0.25 --phaseless-history 0.2 --threads 2",
         "python -m training.train_moe --zero-phase --epochs 14 --samples 500000 --threads 2",
         "python -m training.export_onnx --run moe_ft",
+        "python -m training.phase_init --epochs 6 --samples 400000 --threads 2",
     ]
 
 
@@ -62,3 +63,4 @@ def test_pipeline_skips_a_finished_pae(tmp_path, monkeypatch, capsys, epochs, ex
     out = capsys.readouterr().out
     assert ("--extract-only" in out) == extract_only
     assert "export_onnx" not in out
+    assert "training.phase_init --epochs 6 --samples 400000 --threads 2 --no-export" in out
