@@ -52,11 +52,13 @@ MODEL_METHODS = {  # JSON name -> (model key, bi-directional control, pure rollo
     "model_no_bidir": ("main", False, False),
     "model_no_phase": ("no_phase", True, False),
     "model_pure": ("main", True, True),
-    "oracle_phase": ("main", True, False),   # starting phases from phase_sources.PHASE_SOURCES (never ships)
+    "oracle_phase": ("main", True, False),
+    "model_zero_phase": ("main", True, False),   # no phase initializer (methods.RUNTIME_VARIANTS)
+    "model_one_scale": ("main", True, False),    # no timing candidates (methods.RUNTIME_VARIANTS)   # starting phases from phase_sources.PHASE_SOURCES (never ships)
 }
 ALL_METHODS = ("model", "interp", "bezier", "model_no_bidir", "model_no_phase")
 """The default methods; ``model_pure`` (no landing correction, no foot IK) and ``oracle_phase`` run when asked for."""
-KNOWN_METHODS = ALL_METHODS + ("model_pure", "oracle_phase")
+KNOWN_METHODS = ALL_METHODS + ("model_pure", "oracle_phase", "model_zero_phase", "model_one_scale")
 
 
 def shown_path(path) -> str | None:
@@ -113,7 +115,7 @@ def evaluate(takes, lengths, stats, models: dict, history: bool = True, method_n
         for name in names:
             if name in MODEL_METHODS:
                 key, bidir, pure = MODEL_METHODS[name]
-                setting = methods.ModelSetting(key, history, bidir, pure)
+                setting = methods.ModelSetting(key, history, bidir, pure, **methods.RUNTIME_VARIANTS.get(name, {}))
                 base = done
                 prog.update(done, f"{name}, N={n}", force=True)
                 phases = phase_sources.PHASE_SOURCES.get(name, phase_sources.zero)(w, takes)

@@ -4,7 +4,8 @@ from __future__ import annotations
 from . import timing
 from .whole_take import MOVING_M
 
-LABELS = {"model": "model", "oracle_phase": "oracle phase", "phase_init": "phase init",
+LABELS = {"model": "model", "oracle_phase": "oracle phase", "model_zero_phase": "zero phases",
+          "model_one_scale": "one time scale",
           "interp": "interp", "bezier": "bezier"}
 HEAD = ("content", "gaps (moving)", "method", "joint error (cm)", "progress error (% of D)",
         "\\|Δ arrival\\| mean / max (frames)", "Δ arrival (frames)", f"on time (≤ {timing.ON_TIME_FRAMES})",

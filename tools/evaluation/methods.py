@@ -57,9 +57,19 @@ class ModelSetting:
     history: bool
     bidirectional: bool = True
     pure: bool = False
+    phase_init: bool = True                          # False: zero starting phases (the previous runtime)
+    time_scales: tuple = FillOptions().time_scales   # (1.0,): the network's own timing only
 
     def options(self) -> FillOptions:
-        return FillOptions(bidirectional=self.bidirectional, landing=not self.pure)
+        return FillOptions(bidirectional=self.bidirectional, landing=not self.pure, phase_init=self.phase_init,
+                           time_scales=self.time_scales)
+
+
+RUNTIME_VARIANTS = {
+    "model_zero_phase": {"phase_init": False},       # every phase zero at a gap's start (no initializer)
+    "model_one_scale": {"time_scales": (1.0,)},      # no timing candidates: the network's own timing
+}
+"""Model methods that differ from the shipped runtime in one FillOptions setting (name -> ModelSetting fields)."""
 
 
 def requests_for(w: Windows, history: bool, foot_ik: bool = True, initial_phases=None) -> list[GapRequest]:

@@ -35,7 +35,7 @@ from .phase_sources import PHASE_SOURCES
 
 MOVING_M = 1.0
 BASELINES = ("interp", "bezier")
-DEFAULT_METHODS = ("model", "oracle_phase", "interp", "bezier")
+DEFAULT_METHODS = ("model", "model_zero_phase", "model_one_scale", "oracle_phase", "interp", "bezier")
 KNOWN_METHODS = tuple(PHASE_SOURCES) + BASELINES
 
 
@@ -88,8 +88,8 @@ def run_method(name: str, gaps: Gaps, takes, model, on_frames=None) -> tuple[np.
     if name in BASELINES:
         return methods.BASELINES[name](gaps)
     phases = PHASE_SOURCES[name](gaps, takes)
-    return methods.run_model(model, gaps, methods.ModelSetting("main", history=False), on_frames,
-                             initial_phases=phases)
+    setting = methods.ModelSetting("main", history=False, **methods.RUNTIME_VARIANTS.get(name, {}))
+    return methods.run_model(model, gaps, setting, on_frames, initial_phases=phases)
 
 
 def _lists(rec: dict[str, np.ndarray]) -> dict[str, list]:
