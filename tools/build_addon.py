@@ -6,7 +6,8 @@
 
 Per platform it stages, under build/stage/<platform>/:
   the add-on (phasebetween_addon/, without models/), the runtime (model_runtime/)
-  as the subpackage ``model_runtime``, the model as ``models/phasebetween.onnx``,
+  as the subpackage ``model_runtime``, the model as ``models/phasebetween.onnx`` (and the
+  ``phase_init.onnx`` beside it, when there is one),
   and the PyPI wheels of onnxruntime and of its non-numpy dependencies (read
   from the onnxruntime wheel's METADATA; versions pinned in requirements/dev.txt;
   downloaded once with ``pip download --no-deps --only-binary :all:`` into
@@ -39,6 +40,7 @@ MANIFEST = REPO / "blender_manifest.toml"
 PINS = REPO / "requirements" / "dev.txt"
 SHIPPED_MODEL = ADDON / "models" / "phasebetween.onnx"
 MODEL_NAME = "phasebetween.onnx"
+PHASE_INIT_NAME = "phase_init.onnx"   # model_runtime.phase_init.FILE
 PYTHON_VERSION = "3.11"  # Blender 4.5 / 5.0 Python
 
 PIP_PLATFORMS = {
@@ -174,6 +176,9 @@ def stage(platform: str, model: Path, wheels: list[Path], stage_root: Path) -> P
     _copy_tree(RUNTIME, root / "model_runtime")
     (root / "models").mkdir()
     shutil.copyfile(model, root / "models" / MODEL_NAME)
+    init = model.with_name(PHASE_INIT_NAME)     # the model's phase initializer travels with it, when it has one
+    if init.is_file():
+        shutil.copyfile(init, root / "models" / PHASE_INIT_NAME)
     (root / "wheels").mkdir()
     for w in wheels:
         shutil.copyfile(w, root / "wheels" / w.name)
