@@ -75,7 +75,8 @@ def rollout(run, setups: list[GapSetup], options: FillOptions = FillOptions(), p
     """Run every gap to its end. run: X (B, INPUT.size) float32 -> Y (B, OUTPUT.size).
 
     phase_init: optional X (B, INPUT.size) -> P (B, 13, C, 3) (a :class:`.phase_init.PhaseInitializer`'s
-    ``predict``): the phase buffer of the first step is filled from its prediction instead of zeros.
+    ``predict``): the phase buffer of the first step of every gap without ``phase_buffer`` is filled from its
+    prediction instead of zeros.
 
     interpolate_phase: also refill the phase samples between the future keys (docs/features.md §Buffer interpolation). They are never read:
     the network sees only the 13 keys and only the pivot shifts into the past, so the default skips them.
@@ -103,6 +104,7 @@ def rollout(run, setups: list[GapSetup], options: FillOptions = FillOptions(), p
     M_goal = yaw_matrix(goal_fwd)
     pbuf = np.zeros((B, tr.SAMPLES, PHASE_CHANNELS, 4))   # (u_x, u_y, A, F); u = (sin, cos) of phase 0
     pbuf[..., 1] = 1.0
+    given = np.array([s.phase_buffer is not None for s in g])
     for b, s in enumerate(g):
         if s.phase_buffer is not None:
             pbuf[b] = s.phase_buffer
@@ -132,8 +134,9 @@ def rollout(run, setups: list[GapSetup], options: FillOptions = FillOptions(), p
                 pos=pos[:m], R=R[:m], vel=vel[:m], target_pos=target_pos[:m], target_fwd=target_fwd[:m],
                 target_up=target_up[:m], contacts=cbuf[:m, ::tr.KEY_STEP], phase=ph[..., 0:2] * ph[..., 2:3])
             X = encode(pbuf[:m, ::tr.KEY_STEP])
-            if n == 0 and phase_init is not None:
-                pbuf[:m] = buffer_from_keys(phase_init(X))
+            if n == 0 and phase_init is not None and not given.all():   # given phases win over predicted ones
+                free = ~given[:m]
+                pbuf[:m][free] = buffer_from_keys(phase_init(X[free]))
                 X = encode(pbuf[:m, ::tr.KEY_STEP])
             Y = np.asarray(run(X), dtype=np.float64)
             cbuf[:m, :-1] = cbuf[:m, 1:]
