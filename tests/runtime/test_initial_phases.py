@@ -15,6 +15,7 @@ from model_runtime.errors import InputError
 from model_runtime.features import INPUT, PHASE_CHANNELS, TRAJ_KEYS
 from model_runtime.gapsetup import build_setup, validate
 from model_runtime.rollout import rollout
+from model_runtime.types import FillOptions
 
 C = PHASE_CHANNELS
 
@@ -44,11 +45,15 @@ class Recorder:
 
 
 @pytest.mark.needs_model
-def test_zero_phases_reproduce_the_default_exactly(model, walk_takes, key_request):
+def test_zero_phases_reproduce_the_runtime_without_initializer_exactly(model, walk_takes, key_request):
+    """Given phases win over the phase initializer: given zeros are exactly the runtime without it."""
     reqs = [key_request(walk_takes[0], 40, 30), key_request(walk_takes[1], 20, 45, foot_ik=False)]
     zero = [dataclasses.replace(r, initial_phases=np.zeros((61, C, 3))) for r in reqs]
     short = [dataclasses.replace(r, initial_phases=np.zeros((31, C, 3))) for r in reqs]
-    base = model.fill(reqs, 30.0)
+    base = model.fill(reqs, 30.0, options=FillOptions(phase_init=False))
+    assert model.phase_init is not None       # the shipped model has one: the default differs from zeros
+    default = model.fill(reqs, 30.0)
+    assert max(np.abs(a.hips_pos - b.hips_pos).max() for a, b in zip(base, default)) > 1e-4
     for other in (model.fill(zero, 30.0), model.fill(short, 30.0)):
         for a, b in zip(base, other):
             np.testing.assert_array_equal(a.local_rot, b.local_rot)
