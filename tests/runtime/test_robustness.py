@@ -9,6 +9,7 @@ import pytest
 from model_runtime import GapRequest, InferenceError, InputError, quat
 from model_runtime.landing import continue_rot
 from model_runtime.skeleton import SKELETON
+from model_runtime.types import FillOptions
 
 J = SKELETON.n_joints
 
@@ -158,4 +159,5 @@ def test_model_nan_is_an_inference_error_and_never_returned(tiny, walk_req, monk
 
     monkeypatch.setattr(tiny.session, "run", poisoned)
     with pytest.raises(InferenceError, match=r"gap\(s\) \[1\]"):
-        tiny.fill([walk_req, dataclasses.replace(walk_req, duration_s=0.5)], 30.0)
+        tiny.fill([walk_req, dataclasses.replace(walk_req, duration_s=0.5)], 30.0,
+                  options=FillOptions(time_scales=(1.0,)))

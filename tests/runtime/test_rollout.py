@@ -56,13 +56,18 @@ def test_one_network_run_per_step_for_all_gaps(tiny, walk_takes, key_request, mo
         return real(X)
 
     monkeypatch.setattr(tiny.session, "run", counting)
-    res = tiny.fill(reqs, 30.0, progress=lambda done, total: progress.append((done, total)))
+    one_scale = FillOptions(time_scales=(1.0,))
+    res = tiny.fill(reqs, 30.0, progress=lambda done, total: progress.append((done, total)), options=one_scale)
     longest = max(len(r.times_s) for r in res) + 1 - 1          # 30 fps: steps = frames inside the gap
     assert len(batches) == longest == 59
     assert batches[0] == len(reqs), "every gap is in the first run"
     assert all(x >= y for x, y in zip(batches, batches[1:])), "finished gaps leave the batch"
     assert sum(batches) == sum(len(r.times_s) for r in res)
     assert progress[-1] == (longest, longest) and len(progress) == longest
+    # timing candidates (1.0x and 1.3x the gap) run in the same batch: the longest candidate sets the step count
+    batches.clear()
+    tiny.fill(reqs, 30.0, options=FillOptions(time_scales=(1.0, 1.3)))
+    assert batches[0] == 2 * len(reqs) and len(batches) == int(np.ceil(60 * 1.3 - 1e-6)) - 1
 
 
 def test_times_and_frame_counts_at_other_frame_rates(tiny, walk_takes, key_request):
