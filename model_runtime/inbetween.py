@@ -95,7 +95,7 @@ class Inbetweener:
         clean = [validate(r, i, fps, self.styles, self.max_gap_s) for i, r in enumerate(requests)]
         run_idx = [i for i, c in enumerate(clean) if c.steps > 0]
         scales = tuple(float(x) for x in opts.time_scales) or (1.0,)
-        cand = [(i, sc) for i in run_idx for sc in scales]
+        cand = [(i, sc) for i in run_idx for sc in (scales if clean[i].duration >= opts.timing_min_s else (1.0,))]
         setups = [build_setup(stretched(clean[i], sc), self.styles) for i, sc in cand]
         init = self.phase_init.predict if (opts.phase_init and self.phase_init is not None) else None
         rolled = rollout(self.session.run, setups, opts, progress, phase_init=init)

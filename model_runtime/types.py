@@ -47,12 +47,15 @@ class FillOptions:
     position_smoothing: float = 0.25    # hips = lerp(prev + v/30, predicted, this); 1 = no smoothing (reference 0.5)
     contact_power: float = 3.0          # skewed smooth-step power of the predicted contacts
     phase_stability: float = 0.5        # phase update: slerp weight toward the predicted phase
-    phase_init: bool = True             # start each gap's phases from the phase initializer (when the model has
-    #                                     one) instead of zeros
+    phase_init: bool = False            # start each gap's phases from the phase initializer (when the model has
+    #                                     one) instead of zeros; off by default: it brings two styles within 1 cm
+    #                                     of each other (tests/runtime/test_control.py), see docs/evaluation.md
     time_scales: tuple = (1.0, 1.3)     # told durations (x the gap) rolled out together; the one whose root
     #                                     arrives on time is kept and retimed onto the gap (model_runtime.timing);
     #                                     (1.0,) = the network's own timing only
     timing_preference: float = 0.05     # cost per octave away from scale 1 when choosing among them
+    timing_min_s: float = 1.5           # shorter gaps keep the network's own timing (measured: candidates cost
+    #                                     joint accuracy on 1 s gaps, where it already arrives on time)
     trajectory_correction: float = 1.0  # how much of the predicted future trajectory replaces the buffer
     path_pulls_root: bool = True        # tau also pulls the character root onto the path (tau = 1: on it) and
     #                                     the Hips' ground position toward its root-relative (ego) prediction;

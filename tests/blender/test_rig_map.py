@@ -152,9 +152,16 @@ def test_detect_with_a_preset_that_does_not_fit_warns(mixamo):
 
 
 def test_edited_joint_changes_what_the_operator_writes(mixamo, model, tiny_model):
-    """Chest played by Spine1 instead of Spine2: Spine1 gets the generated keys, Spine2 keeps its curves."""
+    """Chest played by Spine1 instead of Spine2: Spine1 gets the generated keys, Spine2 keeps its curves.
+
+    Spine1 was an unmapped bone with secondary keys inside the gap; once it plays a joint, those are the user's
+    keys on a mapped bone and would split the gap, so the animator clears them first (as here)."""
     detect(mixamo)
     joint_item(mixamo, "Chest").bone = P + "Spine1"
+    for fc in h.channelbag(mixamo).fcurves:
+        if fc.data_path.startswith(f'pose.bones["{P}Spine1"]'):
+            while any(rb.KEY_A < k.co.x < rb.KEY_B for k in fc.keyframe_points):
+                fc.keyframe_points.remove(next(k for k in fc.keyframe_points if rb.KEY_A < k.co.x < rb.KEY_B))
     before = h.snapshot(mixamo)
 
     def rotation_curves(bone):

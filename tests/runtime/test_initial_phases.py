@@ -51,9 +51,9 @@ def test_zero_phases_reproduce_the_runtime_without_initializer_exactly(model, wa
     zero = [dataclasses.replace(r, initial_phases=np.zeros((61, C, 3))) for r in reqs]
     short = [dataclasses.replace(r, initial_phases=np.zeros((31, C, 3))) for r in reqs]
     base = model.fill(reqs, 30.0, options=FillOptions(phase_init=False))
-    assert model.phase_init is not None       # the shipped model has one: the default differs from zeros
-    default = model.fill(reqs, 30.0)
-    assert max(np.abs(a.hips_pos - b.hips_pos).max() for a, b in zip(base, default)) > 1e-4
+    assert model.phase_init is not None       # the shipped model has one: switched on, it differs from zeros
+    predicted = model.fill(reqs, 30.0, options=FillOptions(phase_init=True))
+    assert max(np.abs(a.hips_pos - b.hips_pos).max() for a, b in zip(base, predicted)) > 1e-4
     for other in (model.fill(zero, 30.0), model.fill(short, 30.0)):
         for a, b in zip(base, other):
             np.testing.assert_array_equal(a.local_rot, b.local_rot)

@@ -348,6 +348,6 @@ def test_phase_initializer_export_runs_in_the_runtime(banks, work, phase_init_ru
     np.testing.assert_allclose(buf[:, ::FT.KEY_STEP, :, 2], np.linalg.norm(P[..., :2], axis=-1), atol=1e-9)
     q = np.zeros((FT.J, 4)); q[:, 0] = 1.0
     req = GapRequest(q, np.array([0.0, 0.9, 0.0]), q, np.array([0.0, 0.9, 1.0]), 1.0)
-    with_init = ib.fill([req], 30.0)[0]
+    with_init = ib.fill([req], 30.0, options=FillOptions(phase_init=True))[0]
     without = ib.fill([req], 30.0, options=FillOptions(phase_init=False))[0]
     assert np.abs(with_init.local_rot - without.local_rot).max() > 1e-6

@@ -4,7 +4,7 @@ from __future__ import annotations
 from . import timing
 from .whole_take import MOVING_M
 
-LABELS = {"model": "model", "oracle_phase": "oracle phase", "model_zero_phase": "zero phases",
+LABELS = {"model": "model", "oracle_phase": "oracle phase", "model_phase_init": "phase init",
           "model_one_scale": "one time scale",
           "interp": "interp", "bezier": "bezier"}
 HEAD = ("content", "gaps (moving)", "method", "joint error (cm)", "progress error (% of D)",

@@ -57,7 +57,7 @@ class ModelSetting:
     history: bool
     bidirectional: bool = True
     pure: bool = False
-    phase_init: bool = True                          # False: zero starting phases (the previous runtime)
+    phase_init: bool = FillOptions().phase_init      # True: starting phases from the phase initializer
     time_scales: tuple = FillOptions().time_scales   # (1.0,): the network's own timing only
 
     def options(self) -> FillOptions:
@@ -66,7 +66,7 @@ class ModelSetting:
 
 
 RUNTIME_VARIANTS = {
-    "model_zero_phase": {"phase_init": False},       # every phase zero at a gap's start (no initializer)
+    "model_phase_init": {"phase_init": True},        # starting phases from the phase initializer
     "model_one_scale": {"time_scales": (1.0,)},      # no timing candidates: the network's own timing
 }
 """Model methods that differ from the shipped runtime in one FillOptions setting (name -> ModelSetting fields)."""
