@@ -64,10 +64,14 @@ def test_one_network_run_per_step_for_all_gaps(tiny, walk_takes, key_request, mo
     assert all(x >= y for x, y in zip(batches, batches[1:])), "finished gaps leave the batch"
     assert sum(batches) == sum(len(r.times_s) for r in res)
     assert progress[-1] == (longest, longest) and len(progress) == longest
-    # timing candidates (1.0x and 1.3x the gap) run in the same batch: the longest candidate sets the step count
+    # timing candidates (1.0x and 1.3x the gap) of the gaps of 1.5 s and more run in the same batch; the longest
+    # candidate sets the step count
     batches.clear()
-    tiny.fill(reqs, 30.0, options=FillOptions(time_scales=(1.0, 1.3)))
-    assert batches[0] == 2 * len(reqs) and len(batches) == int(np.ceil(60 * 1.3 - 1e-6)) - 1
+    opts = FillOptions(time_scales=(1.0, 1.3))
+    long_gaps = sum(r.duration_s >= opts.timing_min_s for r in reqs)
+    assert 0 < long_gaps < len(reqs)
+    tiny.fill(reqs, 30.0, options=opts)
+    assert batches[0] == len(reqs) + long_gaps and len(batches) == int(np.ceil(60 * 1.3 - 1e-6)) - 1
 
 
 def test_times_and_frame_counts_at_other_frame_rates(tiny, walk_takes, key_request):
