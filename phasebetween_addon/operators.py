@@ -5,7 +5,7 @@ import traceback
 
 import bpy
 
-from . import pipeline, preferences, rig_io, runtime_bridge, safety_checks
+from . import pipeline, preferences, preview, rig_io, runtime_bridge, safety_checks
 from .runtime_bridge import PhaseBetweenError
 
 
@@ -68,6 +68,10 @@ class PHASEBETWEEN_OT_inbetween(bpy.types.Operator):
         name="Model File", description="ONNX model to use for this call (empty: preferences / shipped model)",
         subtype="FILE_PATH", default="", options={"SKIP_SAVE", "HIDDEN"},
     )
+    preview: bpy.props.BoolProperty(
+        name="Preview", description="Show the motion on a copy of the action, to Accept or Reject it afterwards",
+        default=False, options={"SKIP_SAVE"},
+    )
 
     def execute(self, context):
         obj = context.active_object
@@ -75,15 +79,22 @@ class PHASEBETWEEN_OT_inbetween(bpy.types.Operator):
             self.report({"ERROR"}, "Leave Edit Mode first: in-betweening works in Pose or Object Mode.")
             return {"CANCELLED"}
         progress = Progress(context)
+        copied = None
         try:
+            preview.refuse_pending(obj)
+            copied = preview.start(obj) if self.preview else None
             summary = pipeline.inbetween(
                 obj, context.scene, settings_for(obj, context, self.model_path),
                 progress=progress.update, depsgraph=context.evaluated_depsgraph_get(),
             )
         except PhaseBetweenError as exc:
+            if copied is not None:
+                preview.reject(obj)
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
         except Exception as exc:  # a bug: say so instead of a bare traceback in the UI
+            if copied is not None:
+                preview.reject(obj)
             traceback.print_exc()
             self.report({"ERROR"}, f"PhaseBetween failed unexpectedly ({type(exc).__name__}: {exc}); see the console.")
             return {"CANCELLED"}
@@ -92,7 +103,7 @@ class PHASEBETWEEN_OT_inbetween(bpy.types.Operator):
         context.scene.frame_set(context.scene.frame_current, subframe=context.scene.frame_subframe)
         for warning in summary.warnings:
             self.report({"WARNING"}, warning)
-        self.report({"INFO"}, summary.message())
+        self.report({"INFO"}, summary.message() + (preview.PENDING_HINT if copied is not None else ""))
         return {"FINISHED"}
 
 

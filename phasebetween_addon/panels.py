@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import bpy
 
-from . import operators, rig_io, runtime_bridge
+from . import operators, preview, rig_io, runtime_bridge
 
 
 def _draw_model(layout, context) -> None:
@@ -18,6 +18,19 @@ def _draw_model(layout, context) -> None:
         box.label(text=str(model.info.get("name", "PhaseBetween model")), icon="ARMATURE_DATA")
         box.label(text=str(model.info.get("licence", "")))
     box.operator("phasebetween.reload_model", icon="FILE_REFRESH")
+
+
+def _draw_buttons(layout, obj) -> None:
+    """In-between and Preview; Accept / Reject instead while a preview is pending."""
+    if preview.pending(obj):
+        layout.label(text=f"Previewing: {obj.phasebetween_preview.action.name}", icon="HIDE_OFF")
+        row = layout.row(align=True)
+        row.operator("phasebetween.accept", icon="CHECKMARK")
+        row.operator("phasebetween.reject", icon="CANCEL")
+        return
+    row = layout.row(align=True)
+    row.operator("phasebetween.inbetween", icon="IPO_BEZIER")
+    row.operator("phasebetween.inbetween", text="Preview", icon="HIDE_OFF").preview = True
 
 
 def _wrap(text: str, width: int) -> list[str]:
@@ -55,7 +68,7 @@ class PHASEBETWEEN_PT_main(bpy.types.Panel):
                 sub.prop(props, "rotation_tolerance", text="Rotation (°)")
                 sub.prop(props, "location_tolerance", text="Hips")
             col.separator()
-            col.operator("phasebetween.inbetween", icon="IPO_BEZIER")
+            _draw_buttons(col, obj)
         _draw_model(layout, context)
 
 
