@@ -3,7 +3,8 @@
     python tools/bench_runtime.py [--model PATH] [--json PATH] [--threads 2] [--repeats 5]
 
 Prints and writes (with --json) ``ms_per_step_batch1``, ``ms_per_step_batch16``, ``gap120_s``
-(wall time of ``Inbetweener.fill`` for one 4 s gap at 30 fps: rollout, landing, foot IK, resampling)
+(wall time of ``Inbetweener.fill`` for one 4 s gap at 30 fps: rollout with its timing candidates, landing,
+foot IK, resampling), ``gap120_one_scale_s`` (the same without timing candidates)
 plus the model name, ``ms_per_step_network_batch1`` (onnxruntime alone) and the machine.
 Default model: the shipped one. Keys come from a prepared validation take when the
 training cache is there, else from a synthetic pose. Each number is the best of --repeats.
@@ -11,6 +12,7 @@ training cache is there, else from a synthetic pose. Each number is the best of 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import pathlib
@@ -93,6 +95,8 @@ def main(argv=None):
     res["ms_per_step_network_batch1"] = 1e3 * _best(lambda: [ib.session.run(X) for _ in range(100)], a.repeats) / 100
     req = _requests(q, hips, 1, 120)
     res["gap120_s"] = _best(lambda: ib.fill(req, 30.0), a.repeats)
+    one = dataclasses.replace(ib.options, time_scales=(1.0,))      # without the timing candidates
+    res["gap120_one_scale_s"] = _best(lambda: ib.fill(req, 30.0, options=one), a.repeats)
     res["batch16_over_batch1"] = res["ms_per_step_batch16"] / res["ms_per_step_batch1"]
     for k, v in res.items():
         print(f"{k}: {v:.4f}" if isinstance(v, float) else f"{k}: {v}")
