@@ -21,7 +21,7 @@ import numpy as np
 
 from . import contract, features, phase
 from .errors import ModelError
-from .session import import_onnxruntime
+from .session import import_onnxruntime, session_options
 
 FILE = "phase_init.onnx"
 ROLE = "phase_init"
@@ -44,13 +44,9 @@ class PhaseInitializer:
     def __init__(self, path: str | os.PathLike, threads: int = 1):
         self.path = pathlib.Path(path)
         ort = import_onnxruntime()
-        so = ort.SessionOptions()
-        so.intra_op_num_threads = max(1, int(threads))
-        so.inter_op_num_threads = 1
-        so.log_severity_level = 3
-        so.add_session_config_entry("session.intra_op.allow_spinning", "0")
         try:
-            self._sess = ort.InferenceSession(str(self.path), sess_options=so, providers=["CPUExecutionProvider"])
+            self._sess = ort.InferenceSession(str(self.path), sess_options=session_options(ort, threads),
+                                              providers=["CPUExecutionProvider"])
         except Exception as e:  # onnxruntime raises its own exception types
             raise ModelError(f"phase initializer {self.path} is not a loadable ONNX model ({type(e).__name__}); "
                              "reinstall the extension or delete the file to run without it.") from None

@@ -45,6 +45,20 @@ def import_onnxruntime():
     return onnxruntime
 
 
+def session_options(ort, threads: int):
+    """The onnxruntime SessionOptions of every PhaseBetween graph: ``threads`` intra-op threads, sequential."""
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = max(1, int(threads))
+    so.inter_op_num_threads = 1
+    so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    so.log_severity_level = 3
+    # no busy-waiting worker threads: each run is followed by numpy work on the calling thread (and Blender
+    # shares the machine); measured no slower at 1-2 threads, much faster when the CPU is contended
+    so.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    return so
+
+
 class ModelSession:
     """An onnxruntime session over a checked PhaseBetween model.
 
@@ -60,15 +74,7 @@ class ModelSession:
             raise ModelError(f"model file not found: {path}. Reinstall the extension (it ships the model) "
                              "or choose an existing .onnx model file.")
         ort = import_onnxruntime()
-        so = ort.SessionOptions()
-        so.intra_op_num_threads = max(1, int(threads))
-        so.inter_op_num_threads = 1
-        so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-        so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        so.log_severity_level = 3
-        # no busy-waiting worker threads: each run is followed by numpy work on the calling thread (and Blender
-        # shares the machine); measured no slower at 1-2 threads, much faster when the CPU is contended
-        so.add_session_config_entry("session.intra_op.allow_spinning", "0")
+        so = session_options(ort, threads)
         try:
             self._sess = ort.InferenceSession(str(path), sess_options=so, providers=["CPUExecutionProvider"])
         except Exception as e:  # onnxruntime raises its own exception types (InvalidProtobuf, Fail, ...)

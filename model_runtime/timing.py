@@ -21,12 +21,21 @@ MIN_DISTANCE_M = 0.5
 """Below this root travel between the keys the gap has no timing to keep: only scale 1 is used."""
 
 
-def progress(hips: np.ndarray, start_hips: np.ndarray, target_hips: np.ndarray) -> tuple[np.ndarray, float]:
-    """Hips positions (K, 3) -> (root progress (K,) as a share of the key distance, distance in metres)."""
-    d = (target_hips - start_hips)[[0, 2]]
-    D = float(np.linalg.norm(d))
-    u = d / max(D, 1e-9)
-    return ((hips[:, [0, 2]] - start_hips[[0, 2]]) @ u) / max(D, 1e-9), D
+def progress(hips: np.ndarray, start_hips: np.ndarray, target_hips: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hips positions (..., T, 3), keys' Hips (..., 3) -> (root progress (..., T) in metres along the line from
+    the start key's root to the target key's, the distance (...) between them in metres)."""
+    root = np.asarray(hips, np.float64)[..., [0, 2]]
+    s = np.asarray(start_hips, np.float64)[..., [0, 2]]
+    d = np.asarray(target_hips, np.float64)[..., [0, 2]] - s
+    dist = np.linalg.norm(d, axis=-1)
+    u = d / np.maximum(dist, 1e-9)[..., None]
+    return np.einsum("...tk,...k->...t", root - s[..., None, :], u), dist
+
+
+def backtrack(prog: np.ndarray) -> np.ndarray:
+    """How far the root comes back toward the start after having been further: max over frames of
+    (max progress so far - progress), (..., T) -> (...), in the unit of ``prog``."""
+    return np.max(np.maximum.accumulate(prog, axis=-1) - prog, axis=-1)
 
 
 def timing_cost(hips: np.ndarray, start_hips: np.ndarray, target_hips: np.ndarray) -> float:
@@ -38,10 +47,10 @@ def timing_cost(hips: np.ndarray, start_hips: np.ndarray, target_hips: np.ndarra
     p, D = progress(hips, start_hips, target_hips)
     if len(p) == 0 or D < MIN_DISTANCE_M:
         return 0.0
+    p = p / D
     end = abs(1.0 - p[-1])
     overshoot = max(0.0, float(p.max()) - 1.0)
-    backtrack = float(np.max(np.maximum.accumulate(p) - p))
-    return end + 2.0 * (overshoot + backtrack)
+    return end + 2.0 * (overshoot + float(backtrack(p)))
 
 
 def choose(costs: np.ndarray, scales: np.ndarray, preference: float) -> int:

@@ -16,6 +16,19 @@ def _poll(cls, context) -> bool:
     return False
 
 
+def _end(op, context, end, message):
+    """Run ``end(obj)`` (accept or reject) on the active object, refresh the pose, report ``message(obj, result)``."""
+    obj = context.active_object
+    try:
+        result = end(obj)
+    except PhaseBetweenError as exc:
+        op.report({"ERROR"}, str(exc))
+        return {"CANCELLED"}
+    context.scene.frame_set(context.scene.frame_current, subframe=context.scene.frame_subframe)
+    op.report({"INFO"}, message(obj, result))
+    return {"FINISHED"}
+
+
 class PHASEBETWEEN_OT_accept(bpy.types.Operator):
     """Keep the previewed in-between: write its keys into the original action and assign that again"""
 
@@ -28,15 +41,9 @@ class PHASEBETWEEN_OT_accept(bpy.types.Operator):
         return _poll(cls, context)
 
     def execute(self, context):
-        obj = context.active_object
-        try:
-            written = preview.accept(obj)
-        except PhaseBetweenError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
-        context.scene.frame_set(context.scene.frame_current, subframe=context.scene.frame_subframe)
-        self.report({"INFO"}, f"Preview accepted: {written} F-curves of '{obj.animation_data.action.name}' written")
-        return {"FINISHED"}
+        return _end(self, context, preview.accept,
+                    lambda obj, written: f"Preview accepted: {written} F-curves of "
+                                         f"'{obj.animation_data.action.name}' written")
 
 
 class PHASEBETWEEN_OT_reject(bpy.types.Operator):
@@ -51,12 +58,5 @@ class PHASEBETWEEN_OT_reject(bpy.types.Operator):
         return _poll(cls, context)
 
     def execute(self, context):
-        obj = context.active_object
-        try:
-            preview.reject(obj)
-        except PhaseBetweenError as exc:
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
-        context.scene.frame_set(context.scene.frame_current, subframe=context.scene.frame_subframe)
-        self.report({"INFO"}, f"Preview rejected: '{obj.animation_data.action.name}' is unchanged")
-        return {"FINISHED"}
+        return _end(self, context, preview.reject,
+                    lambda obj, _: f"Preview rejected: '{obj.animation_data.action.name}' is unchanged")

@@ -71,6 +71,17 @@ def info_dict(st: dict, model: MoE, metrics: dict | None, run: str) -> dict:
     }
 
 
+def save_with_metadata(m, meta: dict[str, str], path: pathlib.Path) -> None:
+    """Replace the ONNX model's metadata_props by ``meta``, name the producer, save it to ``path``."""
+    import onnx
+    del m.metadata_props[:]
+    for k, v in meta.items():
+        p = m.metadata_props.add()
+        p.key, p.value = k, v
+    m.producer_name = "phasebetween-training"
+    onnx.save(m, str(path))
+
+
 def export(run: str, out: pathlib.Path, metrics: dict | None = None, check_batch: np.ndarray | None = None,
            checkpoint: pathlib.Path | None = None) -> pathlib.Path:
     import onnx
@@ -92,12 +103,7 @@ def export(run: str, out: pathlib.Path, metrics: dict | None = None, check_batch
         "phasebetween.styles": json.dumps(contract["styles"]),
         "phasebetween.info": json.dumps(info_dict(st, model, metrics, run), sort_keys=True),
     }
-    del m.metadata_props[:]
-    for k, v in meta.items():
-        p = m.metadata_props.add()
-        p.key, p.value = k, v
-    m.producer_name = "phasebetween-training"
-    onnx.save(m, str(tmp))
+    save_with_metadata(m, meta, tmp)
     tmp.write_bytes(integrity.stamped(tmp.read_bytes()))  # the weights hash, checked on every load
     # parity on a batch of real (or random) inputs
     X = check_batch if check_batch is not None else (

@@ -168,7 +168,7 @@ def export(rdir: pathlib.Path, out: pathlib.Path) -> pathlib.Path:
     """runs/<run>/checkpoint.pt -> ONNX graph X -> P with fingerprint and info metadata; ORT parity < 1e-4."""
     import onnx
     import onnxruntime as ort
-    from training.export_onnx import LICENCE
+    from training.export_onnx import LICENCE, save_with_metadata
 
     st = torch.load(rdir / "checkpoint.pt", weights_only=False)
     model = PhaseInit(st["hidden"])
@@ -182,13 +182,8 @@ def export(rdir: pathlib.Path, out: pathlib.Path) -> pathlib.Path:
     info = {"name": "PhaseBetween phase initializer", "licence": LICENCE, "licence_spdx": "CC-BY-NC-4.0",
             "epochs": st["epoch"], "history": st["history"], "hidden": st["hidden"],
             "output": "P (batch, 13 keys, 5 channels, 3) = (A sin 2 pi phi, A cos 2 pi phi, f Hz)"}
-    del m.metadata_props[:]
-    for k, v in {"phasebetween.fingerprint": FT.fingerprint(), "phasebetween.role": "phase_init",
-                 "phasebetween.info": json.dumps(info, sort_keys=True)}.items():
-        p = m.metadata_props.add()
-        p.key, p.value = k, v
-    m.producer_name = "phasebetween-training"
-    onnx.save(m, str(tmp))
+    save_with_metadata(m, {"phasebetween.fingerprint": FT.fingerprint(), "phasebetween.role": "phase_init",
+                           "phasebetween.info": json.dumps(info, sort_keys=True)}, tmp)
     X = np.random.default_rng(0).standard_normal((16, FT.INPUT.size)).astype(np.float32)
     X[:, FT.MAIN] = X[:, FT.MAIN] * model.x_std.numpy() + model.x_mean.numpy()
     p_ort = ort.InferenceSession(str(tmp), providers=["CPUExecutionProvider"]).run(["P"], {"X": X})[0]

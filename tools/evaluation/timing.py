@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from model_runtime import timing as runtime_timing
+
 ARRIVAL_SHARE = 0.95      # arrived: the first frame at 95 % of the distance
 ON_TIME_FRAMES = 5        # an arrival within 5 frames of the capture's counts as on time
 BACKTRACK_M = 0.05        # walking back further than 5 cm counts as backtracking
@@ -16,11 +18,8 @@ BACKTRACK_M = 0.05        # walking back further than 5 cm counts as backtrackin
 
 def progress(hips_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(progress (..., T) m along the start -> target line, distance D (...) m between the keys' roots)."""
-    root = np.asarray(hips_pos, np.float64)[..., [0, 2]]
-    d = root[..., -1, :] - root[..., 0, :]
-    dist = np.linalg.norm(d, axis=-1)
-    u = d / np.maximum(dist, 1e-9)[..., None]
-    return np.einsum("...tk,...k->...t", root - root[..., :1, :], u), dist
+    h = np.asarray(hips_pos, np.float64)
+    return runtime_timing.progress(h, h[..., 0, :], h[..., -1, :])
 
 
 def progress_error(pred: np.ndarray, true: np.ndarray, distance: np.ndarray) -> np.ndarray:
@@ -35,10 +34,8 @@ def arrival_frame(prog: np.ndarray, distance: np.ndarray, share: float = ARRIVAL
     return np.where(reached.any(axis=-1), first, prog.shape[-1])
 
 
-def backtrack(prog: np.ndarray) -> np.ndarray:
-    """How far (m) the root comes back toward the start after having been further: max over frames of
-    (max progress so far - progress), (..., T) -> (...)."""
-    return np.max(np.maximum.accumulate(prog, axis=-1) - prog, axis=-1)
+backtrack = runtime_timing.backtrack
+"""How far (m) the root comes back toward the start after having been further, (..., T) -> (...)."""
 
 
 def overshoot(prog: np.ndarray, distance: np.ndarray) -> np.ndarray:
