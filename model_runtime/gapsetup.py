@@ -48,6 +48,7 @@ class CleanRequest:
     tau: float
     foot_ik: bool
     initial_phases: np.ndarray | None = None   # (61, C, 3) (phi, f, A) of frames -30..+30, or None
+    style_strength: float = 1.0                # in [0, 1]; the style's one-hot is scaled by it
 
 
 def _array(name, value, shape, where, allow_none=False):
@@ -128,15 +129,22 @@ def validate(req: GapRequest, index: int, fps: float, styles: tuple[str, ...], m
         style = AUTO
     elif style not in styles:
         raise InputError(f"{where}: unknown style {req.style!r}; choose 'AUTO' or one of: {', '.join(styles)}")
-    try:
-        tau = float(req.tau)
-    except (TypeError, ValueError):
-        raise InputError(f"{where}: tau must be a number in [0, 1], got {req.tau!r}") from None
-    if not (0.0 <= tau <= 1.0):
-        raise InputError(f"{where}: tau must be in [0, 1] (0 = free, 1 = follow the path), got {req.tau!r}")
+    strength = _unit_interval("style_strength", req.style_strength, where, "0 = Auto's motion, 1 = the full style")
+    tau = _unit_interval("tau", req.tau, where, "0 = free, 1 = follow the path")
     phases = _initial_phases(req.initial_phases, where)
     return CleanRequest(q0, p0, q1, p1, duration, frames - 1, steps, hq, hp, path, style, tau, bool(req.foot_ik),
-                        phases)
+                        phases, strength)
+
+
+def _unit_interval(name: str, value, where: str, meaning: str) -> float:
+    """A number in [0, 1] or InputError naming ``name`` and what its ends mean."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: {name} must be a number in [0, 1], got {value!r}") from None
+    if not (0.0 <= x <= 1.0):
+        raise InputError(f"{where}: {name} must be in [0, 1] ({meaning}), got {value!r}")
+    return x
 
 
 def _initial_phases(value, where) -> np.ndarray | None:
@@ -205,6 +213,6 @@ def build_setup(c: CleanRequest, styles: tuple[str, ...]) -> GapSetup:
         duration=c.duration, steps=c.steps, root_pos=rpos, root_fwd=rfwd, pos=pos, R=R, vel=vel,
         goal_pos=gpos, goal_fwd=gfwd, target_pos=tpos, target_fwd=tR[..., :, 2], target_up=tR[..., :, 1],
         root_buffer=np.concatenate([past, future]), contact_buffer=np.array(contacts, dtype=np.float64),
-        style=style_vector(None if c.style == AUTO else c.style, styles).astype(np.float64),
+        style=c.style_strength * style_vector(None if c.style == AUTO else c.style, styles).astype(np.float64),
         tau=c.tau, desired=desired,
         phase_buffer=None if c.initial_phases is None else phase.buffer_rows(c.initial_phases))

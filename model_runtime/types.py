@@ -20,6 +20,8 @@ class GapRequest:
     history_hips_pos: np.ndarray | None = None   # (H, 3)   the last row is 1/30 s before the start key
     path: np.ndarray | None = None   # (P, 3) world points from the start to the target root, by arc length
     style: str = "AUTO"              # "AUTO" or one of Inbetweener.styles
+    style_strength: float = 1.0      # 0..1: how much of the style is blended in (the one-hot scaled by it);
+    #                                  0 = exactly Auto's motion; ignored for "AUTO"
     tau: float = 0.0                 # 0 = fully autoregressive, 1 = follow `path` (ignored when path is None)
     foot_ik: bool = True
     initial_phases: np.ndarray | None = None  # (61, C, 3) phase manifold of frames -30..+30 around the start key
@@ -48,8 +50,8 @@ class FillOptions:
     contact_power: float = 3.0          # skewed smooth-step power of the predicted contacts
     phase_stability: float = 0.5        # phase update: slerp weight toward the predicted phase
     phase_init: bool = False            # start each gap's phases from the phase initializer (when the model has
-    #                                     one) instead of zeros; off by default: it brings two styles within 1 cm
-    #                                     of each other (tests/runtime/test_control.py), see docs/evaluation.md
+    #                                     one) instead of zeros; off by default: it brought two styles within 1 cm
+    #                                     of each other (the style test of the time), see docs/features.md
     time_scales: tuple = (1.0, 1.3)     # told durations (x the gap) rolled out together; the one whose root
     #                                     arrives on time is kept and retimed onto the gap (model_runtime.timing);
     #                                     (1.0,) = the network's own timing only

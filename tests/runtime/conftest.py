@@ -125,6 +125,14 @@ def turn_takes() -> list[dict]:
 
 
 @pytest.fixture(scope="session")
+def style_walk_takes() -> list[dict]:
+    """The first validation walk of each dataset-2 style (dataset-2 'walk' content), in model_runtime.styles order."""
+    from model_runtime.styles import STYLES
+    names = validation_names()
+    return load_takes([next(n for n in names if n.startswith(f"dataset-2_walk_{s}_")) for s in STYLES[:7]])
+
+
+@pytest.fixture(scope="session")
 def varied_takes() -> list[dict]:
     """One validation take of each dataset-2 content (deterministic: the first by name)."""
     names = [n for n in validation_names() if n.startswith("dataset-2_")]

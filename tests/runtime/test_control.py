@@ -108,14 +108,31 @@ def test_tau_one_keeps_the_root_within_10cm_of_the_path(model, turn_takes, walk_
     assert not bad, "\n".join(bad)
 
 
-def test_style_reaches_the_network_as_one_hot(tiny, walk_takes, key_request):
-    for style, want in (("AUTO", np.zeros(len(tiny.styles))), (tiny.styles[2], np.eye(len(tiny.styles))[2])):
-        req = key_request(walk_takes[0], 40, 10, style=style)
+def test_style_reaches_the_network_as_one_hot_scaled_by_its_strength(tiny, walk_takes, key_request):
+    one_hot = np.eye(len(tiny.styles))[2]
+    for style, strength, want in (("AUTO", 1.0, np.zeros(len(tiny.styles))), ("AUTO", 0.3, np.zeros(len(tiny.styles))),
+                                  (tiny.styles[2], 1.0, one_hot), (tiny.styles[2], 0.25, 0.25 * one_hot)):
+        req = key_request(walk_takes[0], 40, 10, style=style, style_strength=strength)
         setup = build_setup(validate(req, 0, 30.0, tiny.styles, tiny.max_gap_s), tiny.styles)
         seen = []
         rollout(lambda X: (seen.append(X.copy()), tiny.session.run(X))[1], [setup])
         for X in seen:
-            np.testing.assert_array_equal(INPUT.get(X, "style")[0, 0], want)
+            np.testing.assert_array_equal(INPUT.get(X, "style")[0, 0], want.astype(X.dtype))
+
+
+def test_style_strength_zero_is_auto_and_one_the_default(tiny, walk_takes, key_request):
+    """Every fill of a batch: strength 0 gives exactly Auto's motion, 1 exactly the request without a strength."""
+    base = [key_request(t, 20, 60) for t in walk_takes[:2]]
+    style = tiny.styles[3]
+    auto = tiny.fill(base, 30.0)
+    zero = tiny.fill([dataclasses.replace(r, style=style, style_strength=0.0) for r in base], 30.0)
+    full = tiny.fill([dataclasses.replace(r, style=style) for r in base], 30.0)
+    one = tiny.fill([dataclasses.replace(r, style=style, style_strength=1.0) for r in base], 30.0)
+    for a, z, f, o in zip(auto, zero, full, one):
+        np.testing.assert_array_equal(z.local_rot, a.local_rot)
+        np.testing.assert_array_equal(z.hips_pos, a.hips_pos)
+        np.testing.assert_array_equal(o.local_rot, f.local_rot)
+        assert not np.array_equal(f.local_rot, a.local_rot), "the full style must change this model's motion"
 
 
 def _world(res):
@@ -123,26 +140,93 @@ def _world(res):
 
 
 @pytest.mark.needs_model
-def test_style_changes_the_motion_measurably_and_auto_works(model, walk_takes, key_request, key_residuals):
-    """On the same keys, each style moves the joints by more than 1 cm on average (mean over frames and
-    joints) relative to every other style, and AUTO gives a motion that meets the keys.
-
-    AUTO is not compared: it lets the model infer the style from the keys, so it may legitimately come
-    out close to one of the styles (on an 'active' walk it lands within 0.7 cm of 'feminine')."""
+def test_style_strength_blends_the_style_in_and_keeps_the_keys(model, walk_takes, key_request, key_residuals):
+    """Half strength moves the joints less far from Auto's motion than the full style, and every fill meets
+    its keys exactly."""
     base = [key_request(t, 20, 60) for t in walk_takes[:3]]
-    styles = ("AUTO",) + model.styles
-    out = {s: model.fill([dataclasses.replace(r, style=s) for r in base], 30.0) for s in styles}
-    for res, req in zip(out["AUTO"], base):
-        rot_end, pos_end, rot_start, pos_start = key_residuals(res, req)
-        assert max(rot_end, rot_start) < 1e-6 and max(pos_end, pos_start) < 1e-9
-        assert np.all(np.isfinite(res.local_rot))
-    weak, nearest = [], []
-    for s in model.styles:
-        diffs = [np.mean(np.linalg.norm(_world(a) - _world(b), axis=-1))
-                 for other in model.styles if other != s for a, b in zip(out[s], out[other])]
-        nearest.append(np.min(diffs))
-        if np.min(diffs) > 0.01:
-            continue
-        weak.append(f"{s}: nearest other style differs by {100 * np.min(diffs):.2f} cm on average")
-    print(f"\nnearest other style: at least {100 * min(nearest):.2f} cm on average")
-    assert not weak, "\n".join(weak)
+    auto = model.fill(base, 30.0)
+    for style in ("elderly", "active"):
+        half = model.fill([dataclasses.replace(r, style=style, style_strength=0.5) for r in base], 30.0)
+        full = model.fill([dataclasses.replace(r, style=style) for r in base], 30.0)
+        for a, h_, f, req in zip(auto, half, full, base):
+            d_half = np.mean(np.linalg.norm(_world(h_) - _world(a), axis=-1))
+            d_full = np.mean(np.linalg.norm(_world(f) - _world(a), axis=-1))
+            assert 0 < d_half < d_full, f"{style}: half {100 * d_half:.2f} cm, full {100 * d_full:.2f} cm from Auto"
+            for res in (h_, f):
+                rot_end, pos_end, rot_start, pos_start = key_residuals(res, req)
+                assert max(rot_end, rot_start) < 1e-6 and max(pos_end, pos_start) < 1e-9
+
+
+STYLE_GAP = 60
+"""Generated frames of the recogniser test's gaps (keys 61 frames apart: the recogniser sees 62 frames, 2 s)."""
+STYLE_STARTS = (10, 100)
+
+
+@pytest.fixture(scope="module")
+def style_gaps(style_walk_takes, key_request):
+    """The fixed gaps of the style tests: the first validation walk of each dataset-2 style, two 60-frame gaps
+    each -> (recogniser, [(take's style, GapRequest, capture window (local_rot (62, J, 4), hips (62, 3)))])."""
+    from training import style_recogniser as sr
+
+    gaps = []
+    for take in style_walk_takes:
+        q, p = take["std_local_rot"].astype(float), take["std_world_pos"][:, 0].astype(float)
+        for s in STYLE_STARTS:
+            window = (q[s:s + STYLE_GAP + 2], p[s:s + STYLE_GAP + 2])
+            gaps.append((str(take["style"]), key_request(take, s, STYLE_GAP + 1), window))
+    return sr.load(), gaps
+
+
+def _recognised(rec, results, gaps):
+    """Style names the recogniser reads in each filled gap (with its two keys)."""
+    q = np.stack([np.concatenate([w[0][:1], r.local_rot, w[0][-1:]]) for r, (_, _, w) in zip(results, gaps)])
+    p = np.stack([np.concatenate([w[1][:1], r.hips_pos, w[1][-1:]]) for r, (_, _, w) in zip(results, gaps)])
+    return rec.predict_names(q, p, "dataset-2")
+
+
+@pytest.fixture(scope="module")
+def style_verdicts(model, style_gaps, key_residuals):
+    """{asked style or 'AUTO': recognised style per gap}, the capture's verdicts under 'capture'; keys checked."""
+    rec, gaps = style_gaps
+    from training.style_recogniser import PARTS
+
+    out = {"capture": rec.predict_names(np.stack([w[0] for _, _, w in gaps]), np.stack([w[1] for _, _, w in gaps]),
+                                        "dataset-2")}
+    for style in ("AUTO",) + PARTS["dataset-2"]:
+        results = model.fill([dataclasses.replace(r, style=style) for _, r, _ in gaps], 30.0)
+        for res, (_, req, _) in zip(results, gaps):
+            rot_end, pos_end, rot_start, pos_start = key_residuals(res, req)
+            assert max(rot_end, rot_start) < 1e-6 and max(pos_end, pos_start) < 1e-9, style
+        out[style] = _recognised(rec, results, gaps)
+    return out
+
+
+@pytest.mark.needs_model
+def test_the_recogniser_reads_the_captures_style_and_auto_keeps_it(style_gaps, style_verdicts):
+    """What a user sees with Auto: on the fixed walk gaps (one take per dataset-2 style) the recogniser names
+    the capture's style on at least 80 % of them (the instrument works here), and the gap filled with Auto
+    reads as the take's own style on at least half (issue target: >= 50 %)."""
+    _, gaps = style_gaps
+    own = [s for s, _, _ in gaps]
+    capture = np.mean([a == b for a, b in zip(style_verdicts["capture"], own)])
+    auto = np.mean([a == b for a, b in zip(style_verdicts["AUTO"], own)])
+    print(f"\ncapture recognised {100 * capture:.0f} %, Auto as the take's own style {100 * auto:.0f} % "
+          f"({len(gaps)} gaps)")
+    assert capture >= 0.8
+    assert auto >= 0.5
+
+
+@pytest.mark.needs_model
+@pytest.mark.xfail(strict=True, reason="the shipped model's style input barely changes the motion: asked styles "
+                   "read as asked on about a quarter of gaps (docs/evaluation.md §Style accuracy); retraining needed")
+def test_an_asked_style_reads_as_that_style(style_gaps, style_verdicts):
+    """What a user sees when picking a style: on the fixed walk gaps, each of the 7 dataset-2 styles asked for
+    is recognised as itself on at least 60 % of the (gap, style) fills (issue target; chance is 14 %)."""
+    from training.style_recogniser import PARTS
+
+    _, gaps = style_gaps
+    hits = [v == s for s in PARTS["dataset-2"] for v in style_verdicts[s]]
+    per_style = {s: np.mean([v == s for v in style_verdicts[s]]) for s in PARTS["dataset-2"]}
+    print("\nasked style recognised: " + ", ".join(f"{s} {100 * v:.0f} %" for s, v in per_style.items()) +
+          f"; all {100 * np.mean(hits):.0f} % of {len(hits)}")
+    assert np.mean(hits) >= 0.6
