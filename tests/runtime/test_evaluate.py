@@ -226,10 +226,12 @@ def test_report_tables_come_from_the_json(tmp_path, fixture_folder, tiny_model):
                "cold_start": run_cli(tmp_path, *common, "--cold-start", "--methods", "model,model_no_bidir")}
     args = eval_report.build_parser().parse_args(["--out", str(tmp_path / "eval.md"), "--img-dir",
                                                   str(tmp_path / "img")])
-    (tmp_path / "eval.md").write_text("old\n<!-- SUMMARY:START -->\nHand-written words.\n<!-- SUMMARY:END -->\n")
+    (tmp_path / "eval.md").write_text("old\n<!-- SUMMARY:START -->\nHand-written words.\n<!-- SUMMARY:END -->\n"
+                                      "<!-- STYLE:START -->\n## Style accuracy\nStyle words.\n<!-- STYLE:END -->\n")
     eval_report.write_page(results, {"model": "tiny.onnx", "seconds": 1}, args)
     md = (tmp_path / "eval.md").read_text()
     assert "Hand-written words." in md and "old" not in md.splitlines()[0]      # the summary is kept
+    assert md.rstrip().endswith("## Style accuracy\nStyle words.\n<!-- STYLE:END -->")   # the style section stays
     assert (tmp_path / "img" / "eval_metrics.png").stat().st_size > 10_000
     l2p = md.split("### L2P")[1].split("###")[0]
     row = next(line for line in l2p.splitlines() if line.startswith("| 15 |")).split("|")
