@@ -182,8 +182,8 @@ def key_state(q: np.ndarray, p: np.ndarray):
     return wp, quat.to_matrix(wr), _ground(wp[HIPS]), facing
 
 
-def build_setup(c: CleanRequest, styles: tuple[str, ...]) -> GapSetup:
-    """Initial buffers and state of one validated gap."""
+def build_setup(c: CleanRequest, styles: tuple[str, ...], style_gain: float = 1.0) -> GapSetup:
+    """Initial buffers and state of one validated gap; the style input is style_gain * strength * one-hot."""
     S = tr.SAMPLES
     tpos, tR, gpos, gfwd = key_state(c.q1, c.p1)
     if c.history_q is None:
@@ -213,6 +213,7 @@ def build_setup(c: CleanRequest, styles: tuple[str, ...]) -> GapSetup:
         duration=c.duration, steps=c.steps, root_pos=rpos, root_fwd=rfwd, pos=pos, R=R, vel=vel,
         goal_pos=gpos, goal_fwd=gfwd, target_pos=tpos, target_fwd=tR[..., :, 2], target_up=tR[..., :, 1],
         root_buffer=np.concatenate([past, future]), contact_buffer=np.array(contacts, dtype=np.float64),
-        style=c.style_strength * style_vector(None if c.style == AUTO else c.style, styles).astype(np.float64),
+        style=style_gain * c.style_strength * style_vector(None if c.style == AUTO else c.style, styles).astype(
+            np.float64),
         tau=c.tau, desired=desired,
         phase_buffer=None if c.initial_phases is None else phase.buffer_rows(c.initial_phases))

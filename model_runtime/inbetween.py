@@ -96,7 +96,7 @@ class Inbetweener:
         run_idx = [i for i, c in enumerate(clean) if c.steps > 0]
         scales = tuple(float(x) for x in opts.time_scales) or (1.0,)
         cand = [(i, sc) for i in run_idx for sc in (scales if clean[i].duration >= opts.timing_min_s else (1.0,))]
-        setups = [build_setup(stretched(clean[i], sc), self.styles) for i, sc in cand]
+        setups = [build_setup(stretched(clean[i], sc), self.styles, opts.style_gain) for i, sc in cand]
         init = self.phase_init.predict if (opts.phase_init and self.phase_init is not None) else None
         rolled = rollout(self.session.run, setups, opts, progress, phase_init=init)
         bad = sorted({i for (i, _), r in zip(cand, rolled) if not r.finite})

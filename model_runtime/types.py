@@ -5,6 +5,7 @@ Internal frame: metres, right-handed, Y up; quaternions w-first; J = SKELETON.n_
 from __future__ import annotations
 
 import dataclasses
+import numbers
 
 import numpy as np
 
@@ -58,6 +59,9 @@ class FillOptions:
     timing_preference: float = 0.05     # cost per octave away from scale 1 when choosing among them
     timing_min_s: float = 1.5           # shorter gaps keep the network's own timing (measured: candidates cost
     #                                     joint accuracy on 1 s gaps, where it already arrives on time)
+    style_gain: float = 1.0             # the style input is style_gain * GapRequest.style_strength * one-hot; the
+    #                                     network was trained on 1 and follows it weakly (docs/evaluation.md
+    #                                     §Style accuracy measures larger gains); Auto stays all zeros
     trajectory_correction: float = 1.0  # how much of the predicted future trajectory replaces the buffer
     path_pulls_root: bool = True        # tau also pulls the character root onto the path (tau = 1: on it) and
     #                                     the Hips' ground position toward its root-relative (ego) prediction;
@@ -70,5 +74,7 @@ class FillOptions:
     ik_max_offset: float = 0.2          # a lock further than this (m) from the predicted foot is released
 
     def __post_init__(self):
+        if not (isinstance(self.style_gain, numbers.Real) and 0.0 <= self.style_gain < float("inf")):
+            raise ValueError(f"style_gain must be a finite number >= 0, got {self.style_gain!r}")
         if self.lambda_schedule not in ("quadratic", "smoothstep"):
             raise ValueError(f"lambda_schedule must be 'quadratic' or 'smoothstep', got {self.lambda_schedule!r}")

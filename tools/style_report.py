@@ -4,13 +4,15 @@
                                                  # docs/style_report.json, docs/img/style_strip.png and the
                                                  # "Style accuracy" section of docs/evaluation.md
     python tools/style_report.py --lengths 60 --strength 0.5 --no-write      # print only
-    python tools/style_report.py --lengths 60 --overdrive 3 --no-write       # diagnosis: style vector x 3
+    python tools/style_report.py --lengths 60 --style-gain 4 --no-write      # FillOptions.style_gain = 4
+    python tools/style_report.py --lengths 60 --only-locomotion --phase-init --no-write
+    python tools/style_report.py --one-step    # does the network's next pose depend on its style input?
 
 Every validation gap (:mod:`tools.evaluation.style`) is filled cold once per style of its dataset
 part and once with Auto; the recogniser (``training/style_recogniser.py``, weights
 ``training/assets/style_recogniser.npz``; trained by ``python -m training.train_style``) says which
-style each filled gap (with its two keys) reads as. ``--overdrive K`` multiplies the style vector by
-K beyond what the runtime allows (diagnosis only). numpy and onnxruntime only (no torch).
+style each filled gap (with its two keys) reads as. ``--style-gain K`` runs the runtime with
+``FillOptions.style_gain = K`` (the style input K times the one-hot). numpy and onnxruntime only (no torch).
 """
 from __future__ import annotations
 
@@ -63,16 +65,33 @@ def accuracy_table(res: dict) -> str:
 
 
 def quality_table(res: dict) -> str:
-    """L2P and L2Q against the capture with the take's own style asked and with Auto."""
-    f = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
-    lines = ["| N | group | L2P own style | L2P Auto | L2Q own style | L2Q Auto |", "|---:|---|---:|---:|---:|---:|"]
+    """L2P and L2Q against the capture with the take's own style asked and with Auto; foot skate and AJU of the
+    capture, Auto and the other asked styles."""
+    f = lambda v, d=3: "–" if v is None else f"{v:.{d}f}"  # noqa: E731
+    lines = ["| N | group | L2P own style | L2P Auto | L2Q own style | L2Q Auto | foot skate capture / Auto / other "
+             "styles (cm/frame) | AJU capture / Auto / other styles (deg/s) |", "|---:|---|---:|---:|---:|---:|---:|---:|"]
     for n, e in res["lengths"].items():
         for name in GROUP_ORDER:
             g = e["groups"].get(name)
             if g is None:
                 continue
+            fs, aju = g.get("foot_skate"), g.get("aju")
+            fs = "–" if fs is None else " / ".join(f(fs[k], 2) for k in ("capture", "auto", "asked_other"))
+            aju = "–" if aju is None else " / ".join(f(aju[k], 1) for k in ("capture", "auto", "asked_other"))
             lines.append(f"| {n} | {name} | {f(g['l2p']['own'])} | {f(g['l2p']['auto'])} | {f(g['l2q']['own'])} | "
-                         f"{f(g['l2q']['auto'])} |")
+                         f"{f(g['l2q']['auto'])} | {fs} | {aju} |")
+    return "\n".join(lines)
+
+
+def one_step_table(r: dict) -> str:
+    """Next-pose error and how far the output moves from the own-style output, per band of frames to the target."""
+    names = [k for k in next(iter(r["bands"].values())) if k != "samples"]
+    lines = ["| frames to target | samples | " + " | ".join(f"error (cm), {n}" for n in names) + " | " +
+             " | ".join(f"moved (cm), {n}" for n in names[1:]) + " |",
+             "|---|---:|" + "---:|" * (2 * len(names) - 1)]
+    for band, e in r["bands"].items():
+        lines.append(f"| {band} | {e['samples']} | " + " | ".join(f"{e[n]['error']:.2f}" for n in names) + " | " +
+                     " | ".join(f"{e[n]['moved']:.3f}" for n in names[1:]) + " |")
     return "\n".join(lines)
 
 
@@ -115,6 +134,11 @@ def verdict(res: dict) -> str:
 
 
 def run(a) -> dict:
+    if a.one_step:
+        from model_runtime.session import ModelSession
+        r = style.one_step(ModelSession(a.model, threads=a.threads))
+        print(one_step_table(r))
+        return {"one_step": r}
     folder = validation_folder()
     takes = data.load_takes(folder, names=validation_names())
     labels = style.take_labels(folder, takes)
@@ -124,11 +148,13 @@ def run(a) -> dict:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     t0 = time.monotonic()
     res = {"takes": len(takes), "recogniser": {k: rec.meta.get(k) for k in ("steps", "train_seconds", "seed")},
-           "strength": a.strength, "overdrive": a.overdrive, "phase_init": a.phase_init, "lengths": {}}
+           "strength": a.strength, "style_gain": a.style_gain, "phase_init": a.phase_init,
+           "only_locomotion": a.only_locomotion, "lengths": {}}
     for n in a.lengths:
         print(f"style_report: gaps of {n} frames ...", file=sys.stderr, flush=True)
+        options = FillOptions(phase_init=a.phase_init, style_gain=a.style_gain)
         res["lengths"][str(n)] = style.evaluate_length(model, rec, takes, labels, n, stats, a.limit, a.strength,
-                                                       a.overdrive, FillOptions(phase_init=a.phase_init))
+                                                       options, a.only_locomotion)
         one = {"lengths": {str(n): res["lengths"][str(n)]}}
         print(accuracy_table(one) + "\n\n" + quality_table(one) + "\n", flush=True)
         if "asked_by_part" in next(iter(one["lengths"][str(n)]["groups"].values())):
@@ -243,7 +269,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--lengths", type=lambda s: [int(x) for x in s.split(",")], default=list(style.LENGTHS))
     ap.add_argument("--limit", type=int, help="at most this many gaps per length, evenly picked")
     ap.add_argument("--strength", type=float, default=1.0, help="GapRequest.style_strength (0-1)")
-    ap.add_argument("--overdrive", type=float, default=1.0, help="diagnosis: style vector x this, beyond 1")
+    ap.add_argument("--style-gain", type=float, default=FillOptions().style_gain, help="FillOptions.style_gain")
+    ap.add_argument("--one-step", action="store_true", help="only the network's one-step use of its style input "
+                    "(validation samples from the prepared cache; implies --no-write)")
+    ap.add_argument("--only-locomotion", action="store_true", help="dataset-2 locomotion gaps only")
     ap.add_argument("--phase-init", action="store_true", help="FillOptions.phase_init on (off in the shipped runtime)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--no-write", action="store_true", help="print the tables only")
@@ -264,6 +293,8 @@ def main(argv=None) -> int:
             res = run(a)
         except (data.DataError, FileNotFoundError, ValueError) as e:
             raise SystemExit(f"style_report: {e}")
+        if a.one_step:
+            return 0
         print(verdict(res))
         if a.no_write:
             return 0

@@ -11,6 +11,7 @@ from model_runtime.features import INPUT, TRAJ_KEYS
 from model_runtime.gapsetup import build_setup, validate
 from model_runtime.rollout import rollout
 from model_runtime.skeleton import SKELETON
+from model_runtime.types import FillOptions
 
 
 def _path_request(take, key_request, s, L, tau):
@@ -80,7 +81,6 @@ def test_tau_pulls_the_character_root_onto_the_path(tiny, walk_takes, key_reques
     setup = build_setup(validate(req, 0, 30.0, tiny.styles, tiny.max_gap_s), tiny.styles)
     r = rollout(tiny.session.run, [setup])[0]
     np.testing.assert_allclose(r.root_pos, setup.desired[1:setup.steps + 1, :3], atol=1e-9)
-    from model_runtime.types import FillOptions
     ref = rollout(tiny.session.run, [setup], FillOptions(path_pulls_root=False))[0]
     assert np.abs(ref.root_pos - setup.desired[1:setup.steps + 1, :3]).max() > 1e-3, "the reference does not"
     half = dataclasses.replace(req, tau=0.5)
@@ -108,12 +108,13 @@ def test_tau_one_keeps_the_root_within_10cm_of_the_path(model, turn_takes, walk_
     assert not bad, "\n".join(bad)
 
 
-def test_style_reaches_the_network_as_one_hot_scaled_by_its_strength(tiny, walk_takes, key_request):
-    one_hot = np.eye(len(tiny.styles))[2]
-    for style, strength, want in (("AUTO", 1.0, np.zeros(len(tiny.styles))), ("AUTO", 0.3, np.zeros(len(tiny.styles))),
-                                  (tiny.styles[2], 1.0, one_hot), (tiny.styles[2], 0.25, 0.25 * one_hot)):
+def test_style_reaches_the_network_as_one_hot_scaled_by_strength_and_gain(tiny, walk_takes, key_request):
+    one_hot, zeros = np.eye(len(tiny.styles))[2], np.zeros(len(tiny.styles))
+    for style, strength, gain, want in (("AUTO", 1.0, 1.0, zeros), ("AUTO", 0.3, 4.0, zeros),
+                                        (tiny.styles[2], 1.0, 1.0, one_hot), (tiny.styles[2], 0.25, 1.0, 0.25 * one_hot),
+                                        (tiny.styles[2], 0.5, 4.0, 2.0 * one_hot)):
         req = key_request(walk_takes[0], 40, 10, style=style, style_strength=strength)
-        setup = build_setup(validate(req, 0, 30.0, tiny.styles, tiny.max_gap_s), tiny.styles)
+        setup = build_setup(validate(req, 0, 30.0, tiny.styles, tiny.max_gap_s), tiny.styles, style_gain=gain)
         seen = []
         rollout(lambda X: (seen.append(X.copy()), tiny.session.run(X))[1], [setup])
         for X in seen:
@@ -128,11 +129,20 @@ def test_style_strength_zero_is_auto_and_one_the_default(tiny, walk_takes, key_r
     zero = tiny.fill([dataclasses.replace(r, style=style, style_strength=0.0) for r in base], 30.0)
     full = tiny.fill([dataclasses.replace(r, style=style) for r in base], 30.0)
     one = tiny.fill([dataclasses.replace(r, style=style, style_strength=1.0) for r in base], 30.0)
-    for a, z, f, o in zip(auto, zero, full, one):
+    gained = tiny.fill([dataclasses.replace(r, style=style, style_strength=0.0) for r in base], 30.0,
+                       options=FillOptions(style_gain=4.0))
+    for a, z, f, o, gz in zip(auto, zero, full, one, gained):
         np.testing.assert_array_equal(z.local_rot, a.local_rot)
         np.testing.assert_array_equal(z.hips_pos, a.hips_pos)
+        np.testing.assert_array_equal(gz.local_rot, a.local_rot)
         np.testing.assert_array_equal(o.local_rot, f.local_rot)
         assert not np.array_equal(f.local_rot, a.local_rot), "the full style must change this model's motion"
+
+
+@pytest.mark.parametrize("gain", [-1.0, float("nan"), float("inf"), "4"])
+def test_style_gain_must_be_a_finite_number_at_least_zero(gain):
+    with pytest.raises(ValueError, match="style_gain must be a finite number >= 0"):
+        FillOptions(style_gain=gain)
 
 
 def _world(res):

@@ -14,13 +14,14 @@ window recognised as the take's style), ``auto`` (Auto recognised as the take's 
 take's own), ``as_own`` (an asked other style recognised as the take's own instead), ``moved_cm``
 (mean joint distance of an asked style's motion from Auto's, frames inside the gap), ``l2p`` and
 ``l2q`` ({"own": the take's own style asked, "auto": Auto}: LaFAN1 L2P / L2Q against the capture over
-the generated frames, each gap canonicalised on its start key), and for gaps of 60 frames and more
+the generated frames, each gap canonicalised on its start key), ``foot_skate`` (cm/frame) and ``aju``
+(deg/s) as in docs/evaluation.md §How it is measured, over each window with its keys ({"capture",
+"auto", "asked_other"}), and for gaps of 60 frames and more
 ``asked_by_part`` (asked-other accuracy of 32-frame windows at the start, middle and end of the
 generated frames, without the keys).
 """
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
 import re
@@ -30,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from model_runtime import metrics, quat
-from model_runtime.skeleton import FPS, SKELETON
+from model_runtime.skeleton import FPS, SKELETON, TOE_JOINTS
 from model_runtime.styles import AUTO, canonical_style
 from model_runtime.types import FillOptions
 
@@ -94,24 +95,6 @@ def group_of(label: TakeLabel, locomotion: set[str]) -> str:
     return label.part
 
 
-@contextlib.contextmanager
-def style_overdrive(factor: float):
-    """Diagnosis only, never the runtime's behaviour: every gap's style vector is multiplied by ``factor``
-    after validation (the runtime accepts a style strength of 0-1)."""
-    from model_runtime import inbetween
-    original = inbetween.build_setup
-
-    def scaled(c, styles):
-        s = original(c, styles)
-        return dataclasses.replace(s, style=s.style * factor)
-
-    inbetween.build_setup = scaled if factor != 1.0 else original
-    try:
-        yield
-    finally:
-        inbetween.build_setup = original
-
-
 def _with_keys(g: Gaps, idx: np.ndarray, rot: np.ndarray, hips: np.ndarray):
     """Generated frames (B, n, J, 4)/(B, n, 3) of gaps ``idx`` -> windows (B, n + 2, ...) with both keys."""
     q, p = g.local_rot[idx].copy(), g.hips_pos[idx].copy()
@@ -136,20 +119,21 @@ def fill_styles(model, g: Gaps, jobs: list[tuple[int, str]], strength: float, op
 
 
 def evaluate_length(model, rec, takes, labels: list[TakeLabel], n: int, stats: metrics.NormStats,
-                    limit: int | None = None, strength: float = 1.0, overdrive: float = 1.0,
-                    options: FillOptions | None = None) -> dict:
-    """Every number of the module docstring for gaps of ``n`` generated frames (JSON-ready)."""
+                    limit: int | None = None, strength: float = 1.0, options: FillOptions | None = None,
+                    only_locomotion: bool = False) -> dict:
+    """Every number of the module docstring for gaps of ``n`` generated frames (JSON-ready);
+    ``only_locomotion``: dataset-2 locomotion takes only."""
     from training.style_recogniser import LOCOMOTION, PARTS
     options = options or FillOptions()
-    keep = [i for i, lab in enumerate(labels) if lab.part in PARTS and lab.style in PARTS[lab.part]]
+    keep = [i for i, lab in enumerate(labels) if lab.part in PARTS and lab.style in PARTS[lab.part]
+            and (not only_locomotion or group_of(lab, LOCOMOTION) == "dataset-2 locomotion")]
     g = cut_gaps([takes[i] for i in keep], n, limit=limit)
     glabels = [labels[keep[t]] for t in g.take]
     groups = [group_of(lab, LOCOMOTION) for lab in glabels]
     own = np.array([PARTS[lab.part].index(lab.style) for lab in glabels], dtype=int)
     jobs = [(i, s) for i, lab in enumerate(glabels) for s in (AUTO,) + PARTS[lab.part]]
     t0 = time.monotonic()
-    with style_overdrive(overdrive):
-        rot, hips = fill_styles(model, g, jobs, strength, options)
+    rot, hips = fill_styles(model, g, jobs, strength, options)
     fill_s = time.monotonic() - t0
     gi = np.array([i for i, _ in jobs], dtype=int)
     asked = np.array([-1 if s == AUTO else PARTS[glabels[i].part].index(s) for i, s in jobs], dtype=int)
@@ -171,6 +155,13 @@ def evaluate_length(model, rec, takes, labels: list[TakeLabel], n: int, stats: m
             for where, s0 in starts.items():
                 sub.setdefault(where, np.full(len(jobs), -1))[jm] = rec.predict(
                     wq[jm, s0:s0 + PART_WINDOW], wp[jm, s0:s0 + PART_WINDOW], part)
+    floor = np.array([float(np.min(_world(g.local_rot[i], g.hips_pos[i])[:, list(TOE_JOINTS), 1]))
+                      for i in range(len(g))])
+    skate = np.array([metrics.foot_skate(_world(wq[k], wp[k]), FPS, ground=floor[gi[k]]) for k in range(len(jobs))])
+    aju = np.array([metrics.angular_joint_updates(wq[k], FPS) for k in range(len(jobs))])
+    cap_skate = np.array([metrics.foot_skate(_world(g.local_rot[i], g.hips_pos[i]), FPS, ground=floor[i])
+                          for i in range(len(g))])
+    cap_aju = np.array([metrics.angular_joint_updates(g.local_rot[i], FPS) for i in range(len(g))])
     auto_idx = {i: k for k, (i, s) in enumerate(jobs) if s == AUTO}
     moved = np.array([np.nan if s == AUTO else float(np.mean(np.linalg.norm(
         _world(rot[k], hips[k]) - _world(rot[auto_idx[i]], hips[auto_idx[i]]), axis=-1)))
@@ -193,6 +184,9 @@ def evaluate_length(model, rec, takes, labels: list[TakeLabel], n: int, stats: m
         lafan = {k: _lafan(g, gi[m], wq[m], wp[m], stats) for k, m in (("own", own_ask), ("auto", is_auto))}
         for metric in ("l2p", "l2q"):
             e[metric] = {k: v[metric] for k, v in lafan.items()}
+        for metric, values, cap_values in (("foot_skate", skate, cap_skate), ("aju", aju, cap_aju)):
+            e[metric] = {"capture": float(np.mean(cap_values[gmask])), "auto": float(np.mean(values[is_auto])),
+                         "asked_other": None if not other.any() else float(np.mean(values[other]))}
         if sub:
             e["asked_by_part"] = {w: _rate(v[other] == asked[other]) for w, v in sub.items()}
         out_groups[name] = e
@@ -205,7 +199,7 @@ def evaluate_length(model, rec, takes, labels: list[TakeLabel], n: int, stats: m
                            "asked": _matrix(asked[jm & (asked >= 0)], pred[jm & (asked >= 0)], S),
                            "auto": _matrix(own[gi][jm & (asked < 0)], pred[jm & (asked < 0)], S)}
     return {"n": n, "gaps": len(g), "fills": len(jobs), "fill_seconds": round(fill_s, 1),
-            "strength": strength, "overdrive": overdrive, "groups": out_groups, "confusion": confusion}
+            "strength": strength, "style_gain": options.style_gain, "groups": out_groups, "confusion": confusion}
 
 
 def _lafan(g: Gaps, idx: np.ndarray, wq: np.ndarray, wp: np.ndarray, stats) -> dict:
@@ -229,3 +223,66 @@ def _matrix(truth: np.ndarray, pred: np.ndarray, S: int) -> list[list[int]]:
     m = np.zeros((S, S), dtype=int)
     np.add.at(m, (truth, pred), 1)
     return m.tolist()
+
+
+# ---------------------------------------------------------------- does the network use its style input?
+ONE_STEP_BANDS = ((1, 20), (21, 40), (41, 60))
+"""Frames to the target key of the one-step samples, reported per band."""
+
+
+def one_step(session, n: int = 12000, seed: int = 0, factors=(1.0, 2.0, 4.0)) -> dict:
+    """How much the network's next-pose output depends on its style input, on ``n`` samples of the validation
+    split's dataset-2 locomotion drawn as in the fine-tuning run (``training.samples``; 25 % cold, a quarter of
+    those at a gap's first step, 20 % of the rest without phases before the key; the take's own style).
+
+    Per band of frames to the target: the next pose's mean joint position error (cm; the root-space joint
+    positions of the output against the capture's) with the take's own style, with Auto, and with another
+    dataset-2 style scaled by each factor; and how far each moves those positions from the own-style output (cm).
+    session: a :class:`model_runtime.session.ModelSession`. Needs the prepared takes and their PAE phases
+    (``.cache/``, training/README.md)."""
+    from model_runtime import features as F
+    from training.common import prepared_dir, validation_names
+    from training.prepare import load_prepared
+    from training.samples import SampleBank, SampleConfig
+    from training.style_recogniser import LOCOMOTION
+
+    names = sorted(v for v in validation_names() if v.startswith("dataset-2_") and v.split("_")[1] in LOCOMOTION)
+    takes = load_prepared(prepared_dir(), names)
+    pae = Path(__file__).resolve().parents[2] / "training" / "assets" / "pae.npz"
+    with np.load(pae) as z:
+        pdir = Path(__file__).resolve().parents[2] / ".cache" / "phases" / json.loads(str(z["__meta__"]))["run_id"]
+    phases = []
+    for t in takes:
+        with np.load(pdir / f"{t['name']}.npz") as z:
+            phases.append({k: z[k] for k in z.files})
+    bank = SampleBank(takes, phases)
+    cfg = SampleConfig(style_dropout=0.0, cold_share=0.25, fresh_share=0.25, phaseless_history=0.2)
+    rng = np.random.default_rng(seed)
+    seq, i, k, age, drop, phase_age = bank.draw(rng, n, cfg)
+    X, Y = bank.build(seq, i, k, age, drop, phase_age, cfg=cfg)
+    st = F.INPUT.slice("style")
+    own = np.argmax(X[:, st], axis=1)
+    other = (own + rng.integers(1, 7, len(own))) % 7
+
+    def run(x):
+        return np.concatenate([session.run(x[c:c + 2000]) for c in range(0, len(x), 2000)])
+
+    variants = {"own": X}
+    auto = X.copy()
+    auto[:, st] = 0.0
+    variants["auto"] = auto
+    for f in factors:
+        x = auto.copy()
+        x[np.arange(len(x)), st.start + other] = f
+        variants[f"other x{f:g}"] = x
+    out = {name: run(x) for name, x in variants.items()}
+    pose = F.OUTPUT.slice("pose.ego.pos")
+    cm = lambda a, b: float(100.0 * np.mean(np.linalg.norm((a - b).reshape(len(a), -1, 3), axis=-1)))  # noqa: E731
+    res = {"samples": n, "bands": {}}
+    for lo, hi in ONE_STEP_BANDS:
+        m = (k >= lo) & (k <= hi)
+        err = lambda a: cm(a[m][:, pose], Y[m][:, pose])  # noqa: E731
+        moved = lambda a: cm(a[m][:, pose], out["own"][m][:, pose])  # noqa: E731
+        res["bands"][f"{lo}-{hi}"] = {"samples": int(m.sum()),
+                                      **{name: {"error": err(o), "moved": moved(o)} for name, o in out.items()}}
+    return res
