@@ -31,6 +31,16 @@ def _frame_range(text: str) -> tuple[float, float]:
     return float(match[1]), float(match[2])
 
 
+def _unit(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
+    if not 0.0 <= x <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}")
+    return x
+
+
 def build_parser(prog: str) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=prog, description="Fill keyframe gaps of an armature with PhaseBetween and save.")
     p.add_argument("blend", nargs="?", help="the .blend to open (same as --input)")
@@ -38,6 +48,8 @@ def build_parser(prog: str) -> argparse.ArgumentParser:
     p.add_argument("--object", required=True, help="name of the armature object")
     p.add_argument("--frames", type=_frame_range, help="only the gaps lying within START-END (scene frames; default: every gap)")
     p.add_argument("--style", help="AUTO or a style id of the model (default: the object's setting or AUTO)")
+    p.add_argument("--style-strength", type=_unit, metavar="S",
+                   help="how much of the style is blended in, 0..1 (default: the object's setting or 1)")
     p.add_argument("--tau", type=float, help="path blend 0..1 (default: the object's setting or 0.5)")
     p.add_argument("--path", help="name of a curve object the root should follow")
     p.add_argument("--no-foot-ik", action="store_true", help="turn off the foot IK pass")
@@ -52,6 +64,8 @@ def build_parser(prog: str) -> argparse.ArgumentParser:
 def _settings(obj, args) -> pipeline.InbetweenSettings:
     props = getattr(obj, "phasebetween", None)  # present when the add-on is registered
     style = args.style or (props.style if props is not None else "AUTO")
+    strength = args.style_strength if args.style_strength is not None else (
+        float(props.style_strength) if props is not None else 1.0)
     tau = args.tau if args.tau is not None else (float(props.tau) if props is not None else 0.5)
     path = args.path or (props.path.name if props is not None and props.path else None)
     foot_ik = (not args.no_foot_ik) and (bool(props.foot_ik) if props is not None else True)
@@ -62,7 +76,8 @@ def _settings(obj, args) -> pipeline.InbetweenSettings:
     if args.sparse:
         sparse["key_mode"] = "SPARSE"
     return pipeline.InbetweenSettings(
-        style=style, tau=tau, path_object=path, foot_ik=foot_ik, model_path=args.model, threads=args.threads, **sparse,
+        style=style, style_strength=strength, tau=tau, path_object=path, foot_ik=foot_ik, model_path=args.model,
+        threads=args.threads, **sparse,
         frame_range=args.frames or (float("-inf"), float("inf")),
     )
 

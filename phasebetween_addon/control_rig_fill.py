@@ -137,7 +137,8 @@ def _requests(obj, retargeter, names, gap_list, fps, settings, path_world, first
             start_local_rot=local_rot[2 * g], start_hips_pos=hips_pos[2 * g],
             target_local_rot=local_rot[2 * g + 1], target_hips_pos=hips_pos[2 * g + 1],
             duration_s=(b - a) / fps, history_local_rot=hist_rot, history_hips_pos=hist_pos,
-            path=paths[g], style=settings.style, tau=settings.tau, foot_ik=settings.foot_ik))
+            path=paths[g], style=settings.style, style_strength=settings.style_strength, tau=settings.tau,
+            foot_ik=settings.foot_ik))
     return out
 
 

@@ -19,6 +19,7 @@ def settings_for(obj, context, model_path: str = "") -> pipeline.InbetweenSettin
         return pipeline.InbetweenSettings(model_path=model or None, threads=threads)
     return pipeline.InbetweenSettings(
         style=props.style or "AUTO",
+        style_strength=float(props.style_strength),
         tau=float(props.tau),
         path_object=props.path.name if props.path else None,
         foot_ik=bool(props.foot_ik),

@@ -58,7 +58,11 @@ class PHASEBETWEEN_PT_main(bpy.types.Panel):
         else:
             props = obj.phasebetween
             col = layout.column()
-            col.prop(props, "style")
+            row = col.row(align=True)
+            row.prop(props, "style")
+            sub = row.row(align=True)
+            sub.active = props.style != "AUTO"
+            sub.prop(props, "style_strength", text="", slider=True)
             col.prop(props, "tau", slider=True)
             col.prop(props, "path")
             col.prop(props, "foot_ik")

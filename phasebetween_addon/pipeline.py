@@ -28,6 +28,7 @@ class InbetweenSettings:
     """Everything the fill needs besides the scene: plain values, no bpy objects."""
 
     style: str = "AUTO"
+    style_strength: float = 1.0          # 0..1, GapRequest.style_strength
     tau: float = 0.5
     path_object: str | None = None
     foot_ik: bool = True
@@ -140,7 +141,8 @@ def _requests(fcurves, rig, retargeter, gap_list, fps, settings, path_world, fir
             start_local_rot=local_rot[2 * g], start_hips_pos=hips_pos[2 * g],
             target_local_rot=local_rot[2 * g + 1], target_hips_pos=hips_pos[2 * g + 1],
             duration_s=(b - a) / fps, history_local_rot=hist_rot, history_hips_pos=hist_pos,
-            path=paths[g], style=settings.style, tau=settings.tau, foot_ik=settings.foot_ik,
+            path=paths[g], style=settings.style, style_strength=settings.style_strength, tau=settings.tau,
+            foot_ik=settings.foot_ik,
         ))
     return requests
 

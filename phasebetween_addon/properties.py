@@ -1,4 +1,4 @@
-"""Per-armature settings, ``Object.phasebetween``: style, tau, path curve, foot IK, key mode."""
+"""Per-armature settings, ``Object.phasebetween``: style and its strength, tau, path curve, foot IK, key mode."""
 from __future__ import annotations
 
 import zlib
@@ -45,6 +45,11 @@ def style_items(_self, _context):
 
 class PHASEBETWEEN_PG_settings(bpy.types.PropertyGroup):
     style: bpy.props.EnumProperty(name="Style", description="Motion style of the in-between", items=style_items)
+    style_strength: bpy.props.FloatProperty(
+        name="Strength",
+        description="How much of the style is blended in: 0 gives Auto's motion, 1 the full style (ignored for Auto)",
+        subtype="FACTOR", min=0.0, max=1.0, default=1.0,
+    )
     tau: bpy.props.FloatProperty(
         name="Path Blend",
         description=("0: the model moves freely and the path curve is ignored; "

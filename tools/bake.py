@@ -5,7 +5,7 @@
     python tools/bake.py -- shot.blend --object Rig --output out.blend [options]           # positional .blend
 
 Options: --frames A-B (only gaps between keys inside A..B; default: every gap of
-the action), --style S, --tau T, --path CURVE, --no-foot-ik, --model PATH,
+the action), --style S, --style-strength S (0..1), --tau T, --path CURVE, --no-foot-ik, --model PATH,
 --threads N. With the bpy module nothing is opened for you: give the .blend as
 --input or as the first argument. Exit status 0 on success, 1 on failure (the
 message is on stderr), 2 on bad arguments. With the extension installed,

@@ -54,6 +54,45 @@ def test_positional_blend_frames_and_options(shot, tiny_model, tmp_path):
     assert hips_keys(out, name) == [1.0] + [float(f) for f in range(41, 82)]
 
 
+def baked_hips(blend, name):
+    """(frames 2..80, 3) the Hips location baked into ``blend``, as Blender evaluates it."""
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    cb = h.channelbag(bpy.data.objects[name])
+    curves = [cb.fcurves.find('pose.bones["Hips"].location', index=i) for i in range(3)]
+    return [[fc.evaluate(f) for fc in curves] for f in range(2, 81)]
+
+
+def test_style_strength_from_the_flag_and_from_the_object(shot, tiny_model, tmp_path):
+    """Strength 0 bakes exactly Auto's motion, by the flag or by the object's saved setting; the full style
+    (the flag's default) bakes another."""
+    blend, name = shot
+    for out, extra in (("auto.blend", ["--style", "AUTO"]),
+                       ("zero.blend", ["--style", "elderly", "--style-strength", "0"]),
+                       ("full.blend", ["--style", "elderly"])):
+        proc = bake(blend, "--object", name, "--model", tiny_model, "--output", tmp_path / out, *extra)
+        assert proc.returncode == 0, proc.stderr
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    props = bpy.data.objects[name].phasebetween
+    props.style, props.style_strength = "elderly", 0.0
+    saved = tmp_path / "saved_zero.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(saved))
+    proc = bake(saved, "--object", name, "--model", tiny_model, "--output", tmp_path / "object.blend")
+    assert proc.returncode == 0, proc.stderr
+    auto = baked_hips(tmp_path / "auto.blend", name)
+    assert baked_hips(tmp_path / "zero.blend", name) == auto
+    assert baked_hips(tmp_path / "object.blend", name) == auto
+    assert baked_hips(tmp_path / "full.blend", name) != auto
+
+
+@pytest.mark.parametrize("value", ["1.5", "-0.2", "strong"])
+def test_style_strength_outside_0_1_is_a_bad_argument(shot, tiny_model, tmp_path, value):
+    blend, name = shot
+    proc = bake(blend, "--object", name, "--style", "elderly", "--style-strength", value, "--model", tiny_model,
+                "--output", tmp_path / "x.blend")
+    assert proc.returncode == 2 and "expected a number in [0, 1]" in proc.stderr
+    assert not (tmp_path / "x.blend").exists()
+
+
 @pytest.mark.parametrize("args,message", [
     (["--object", "Nobody"], "No object named 'Nobody'"),
     (["--style", "nonsense"], "does not know style 'nonsense'"),

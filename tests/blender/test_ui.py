@@ -16,7 +16,10 @@ class Recorder:
     """Records any layout call and returns itself for chaining (UILayout cannot be built headless)."""
 
     def __init__(self, log):
-        self.log = log
+        object.__setattr__(self, "log", log)
+
+    def __setattr__(self, name, value):   # layout flags (active, enabled, ...) are logged as ("set", ...)
+        self.log.append(("set", (name, value), {}))
 
     def __getattr__(self, name):
         def call(*args, **kwargs):
@@ -36,12 +39,14 @@ def rig(addon):
 
 def test_settings_property_group(rig, model):
     props = rig.bl_rna.properties["phasebetween"].fixed_type.properties
-    assert {p: props[p].type for p in ("style", "tau", "path", "foot_ik")} == {
-        "style": "ENUM", "tau": "FLOAT", "path": "POINTER", "foot_ik": "BOOLEAN"}
+    assert {p: props[p].type for p in ("style", "style_strength", "tau", "path", "foot_ik")} == {
+        "style": "ENUM", "style_strength": "FLOAT", "tau": "FLOAT", "path": "POINTER", "foot_ik": "BOOLEAN"}
     assert props["key_mode"].default == "EVERY_FRAME" and set(props["key_mode"].enum_items.keys()) == {
         "EVERY_FRAME", "SPARSE"}
     assert (props["rotation_tolerance"].default, props["location_tolerance"].default) == pytest.approx((0.5, 0.002))
     assert (props["tau"].hard_min, props["tau"].hard_max) == (0.0, 1.0)
+    assert (props["style_strength"].hard_min, props["style_strength"].hard_max) == (0.0, 1.0)
+    assert props["style_strength"].default == 1.0
     assert props["foot_ik"].default is True
     s = rig.phasebetween
     s.style = "AUTO"
@@ -53,6 +58,8 @@ def test_settings_property_group(rig, model):
         s.style = "not-a-style"
     s.tau = 2.0
     assert s.tau == 1.0
+    s.style_strength = -1.0
+    assert s.style_strength == 0.0
 
 
 def test_path_picker_only_offers_curves(rig):
@@ -75,7 +82,7 @@ def test_panel_draws_settings_model_and_button(rig, model, tiny_model, monkeypat
     assert (panel.bl_space_type, panel.bl_region_type, panel.bl_category) == ("VIEW_3D", "UI", "PhaseBetween")
     panel.draw(types.SimpleNamespace(layout=Recorder(log)), bpy.context)
     props = [a[1] for n, a, kw in log if n == "prop"]
-    assert props == ["style", "tau", "path", "foot_ik", "key_mode"]
+    assert props == ["style", "style_strength", "tau", "path", "foot_ik", "key_mode"]
     rig.phasebetween.key_mode = "SPARSE"  # the sparse keys' tolerances are shown with it
     sparse_log = []
     panel.draw(types.SimpleNamespace(layout=Recorder(sparse_log)), bpy.context)
@@ -87,6 +94,23 @@ def test_panel_draws_settings_model_and_button(rig, model, tiny_model, monkeypat
     assert "phasebetween.inbetween" in ops and "phasebetween.reload_model" in ops
     labels = [kw.get("text") for n, a, kw in log if n == "label"]
     assert model.info["name"] in labels and model.info["licence"] in labels
+
+
+@pytest.mark.parametrize("style, active", [("AUTO", False), ("elderly", True)])
+def test_style_strength_sits_beside_style_and_is_greyed_out_for_auto(rig, model, tiny_model, monkeypatch, style,
+                                                                      active):
+    from phasebetween_addon import operators
+
+    original = operators.settings_for
+    monkeypatch.setattr(operators, "settings_for", lambda obj, ctx, model_path="": original(obj, ctx, tiny_model))
+    rig.phasebetween.style = style
+    log = []
+    bpy.types.PHASEBETWEEN_PT_main.draw(types.SimpleNamespace(layout=Recorder(log)), bpy.context)
+    names = [(n, a[1] if n in ("prop", "set") else None) for n, a, kw in log]
+    i = names.index(("prop", "style"))
+    j = names.index(("prop", "style_strength"))
+    assert [n for n, _ in names[i + 1:j]] == ["row", "set"], "the strength slider is in Style's row"
+    assert log[j - 1][1] == ("active", active)
 
 
 def test_panel_shows_why_the_model_is_unavailable(rig, tmp_path, monkeypatch):
@@ -122,11 +146,11 @@ def test_operator_uses_the_armature_settings(rig, model, tiny_model):
     curve = bpy.data.objects.new("Walkway", curve_data)
     bpy.context.scene.collection.objects.link(curve)
     s = rig.phasebetween
-    s.style, s.tau, s.path, s.foot_ik = "elderly", 0.75, curve, False
+    s.style, s.style_strength, s.tau, s.path, s.foot_ik = "elderly", 0.25, 0.75, curve, False
     with h.spy_fill(model) as calls:
         assert h.run_inbetween(rig, model_path=tiny_model) == {"FINISHED"}
     (request,), _, _ = calls[0]
-    assert (request.style, request.tau, request.foot_ik) == ("elderly", 0.75, False)
+    assert (request.style, request.style_strength, request.tau, request.foot_ik) == ("elderly", 0.25, 0.75, False)
     assert request.path is not None and request.path.shape[1] == 3 and len(request.path) >= 2
     # the curve is bent onto the keys (model_runtime.path.fit_path): it runs from root to root, on the floor
     roots = np.array([request.start_hips_pos, request.target_hips_pos])
