@@ -194,11 +194,12 @@ def train(a, takes: list[dict] | None = None, vtakes: list[dict] | None = None):
                 pred = model(x, part).argmax(1).numpy()
                 y = np.array([lab for _, lab, _ in items])
                 loco = np.array([vtakes[i]["content"] in sr.LOCOMOTION for _, _, i in items])
-                acc[f"{part}@{length}"] = {"all": float(np.mean(pred == y)),
-                                           "locomotion": float(np.mean(pred[loco] == y[loco])), "windows": len(y)}
+                e = {"all": float(np.mean(pred == y)), "windows": len(y),
+                     "locomotion": float(np.mean(pred[loco] == y[loco])) if loco.any() else None}
+                acc[f"{part}@{length}"] = e
+                loco_text = "–" if e["locomotion"] is None else f"{100 * e['locomotion']:.1f} %"
                 print(f"train_style: validation capture {part}, {length} frames: {len(y)} windows, "
-                      f"right {100 * acc[f'{part}@{length}']['all']:.1f} %, locomotion "
-                      f"{100 * acc[f'{part}@{length}']['locomotion']:.1f} %", flush=True)
+                      f"right {100 * e['all']:.1f} %, locomotion {loco_text}", flush=True)
     save(model, a.out, steps=a.steps, batch=a.batch, lr=a.lr, width=a.width, dropout=a.dropout, seed=a.seed,
          weight_decay=a.weight_decay, threads=a.threads, lengths=list(LENGTHS), train_seconds=round(time.time() - t1),
          final_loss=float(np.mean(losses[-200:])), validation_capture=acc)

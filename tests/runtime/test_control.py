@@ -228,7 +228,7 @@ def test_the_recogniser_reads_the_captures_style_and_auto_keeps_it(style_gaps, s
 
 @pytest.mark.needs_model
 @pytest.mark.xfail(strict=True, reason="the shipped model's style input barely changes the motion: asked styles "
-                   "read as asked on about a quarter of gaps (docs/evaluation.md §Style accuracy); retraining needed")
+                   "read as asked on about one gap in five (docs/evaluation.md §Style accuracy)")
 def test_an_asked_style_reads_as_that_style(style_gaps, style_verdicts):
     """What a user sees when picking a style: on the fixed walk gaps, each of the 7 dataset-2 styles asked for
     is recognised as itself on at least 60 % of the (gap, style) fills (issue target; chance is 14 %)."""
