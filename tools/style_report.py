@@ -68,18 +68,21 @@ def quality_table(res: dict) -> str:
     """L2P and L2Q against the capture with the take's own style asked and with Auto; foot skate and AJU of the
     capture, Auto and the other asked styles."""
     f = lambda v, d=3: "–" if v is None else f"{v:.{d}f}"  # noqa: E731
-    lines = ["| N | group | L2P own style | L2P Auto | L2Q own style | L2Q Auto | foot skate capture / Auto / other "
-             "styles (cm/frame) | AJU capture / Auto / other styles (deg/s) |", "|---:|---|---:|---:|---:|---:|---:|---:|"]
+    motion = all("foot_skate" in g for e in res["lengths"].values() for g in e["groups"].values())
+    head = "| N | group | L2P own style | L2P Auto | L2Q own style | L2Q Auto |"
+    lines = [head + (" foot skate capture / Auto / other styles (cm/frame) | AJU capture / Auto / other styles "
+                     "(deg/s) |" if motion else ""), "|---:|---|---:|---:|---:|---:|" + ("---:|---:|" if motion else "")]
     for n, e in res["lengths"].items():
         for name in GROUP_ORDER:
             g = e["groups"].get(name)
             if g is None:
                 continue
-            fs, aju = g.get("foot_skate"), g.get("aju")
-            fs = "–" if fs is None else " / ".join(f(fs[k], 2) for k in ("capture", "auto", "asked_other"))
-            aju = "–" if aju is None else " / ".join(f(aju[k], 1) for k in ("capture", "auto", "asked_other"))
-            lines.append(f"| {n} | {name} | {f(g['l2p']['own'])} | {f(g['l2p']['auto'])} | {f(g['l2q']['own'])} | "
-                         f"{f(g['l2q']['auto'])} | {fs} | {aju} |")
+            row = (f"| {n} | {name} | {f(g['l2p']['own'])} | {f(g['l2p']['auto'])} | {f(g['l2q']['own'])} | "
+                   f"{f(g['l2q']['auto'])} |")
+            if motion:
+                row += (" " + " / ".join(f(g["foot_skate"][k], 2) for k in ("capture", "auto", "asked_other")) +
+                        " | " + " / ".join(f(g["aju"][k], 1) for k in ("capture", "auto", "asked_other")) + " |")
+            lines.append(row)
     return "\n".join(lines)
 
 

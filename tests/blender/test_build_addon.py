@@ -31,6 +31,8 @@ def test_zip_holds_addon_runtime_model_and_wheels(linux_zip, tiny_model):
                    "model_runtime/retarget.py", "model_runtime/skeleton.py"):
         assert module in names
     assert not any("__pycache__" in n or n.endswith(".pyc") for n in names)
+    assert not any("style_recogniser" in n or "training" in n.split("/")[:-1] for n in names), \
+        "the style recogniser is an evaluation instrument, never shipped"
     assert model == Path(tiny_model).read_bytes()
     assert "platforms = [\"windows-x64\"" in (REPO / "blender_manifest.toml").read_text()  # tracked file untouched
 

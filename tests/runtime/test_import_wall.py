@@ -19,7 +19,7 @@ REPO = Path(__file__).resolve().parents[2]
 BLOCKER = REPO / "tests" / "import_blocker.py"
 RUNTIME_BLOCKED = ("bpy", "bmesh", "mathutils", "bpy_extras", "torch", "training", "phasebetween_addon")
 """model_runtime needs numpy and onnxruntime only, and nothing imports training or the add-on."""
-TORCH_FREE_TRAINING = ("training.data_access", "training.make_split")
+TORCH_FREE_TRAINING = ("training.data_access", "training.make_split", "training.style_recogniser")
 """training modules documented not to need torch (tools and runtime tests use them)."""
 
 PROBE = textwrap.dedent(r"""

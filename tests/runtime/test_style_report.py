@@ -53,10 +53,18 @@ def test_at_strength_zero_every_asked_style_is_autos_motion(tiny, walk_gaps):
     assert res["groups"]["dataset-2"]["asked"] == e["asked"]
 
 
-def test_full_strength_moves_the_motion(tiny, walk_gaps):
+def test_full_strength_moves_the_motion_and_the_page_shows_the_numbers(tiny, walk_gaps):
     takes, labels = walk_gaps
-    res = style.evaluate_length(tiny, sr.load(), takes, labels, 30, load_norm_stats(), limit=3)
-    assert res["groups"]["dataset-2 locomotion"]["moved_cm"] > 0.0
+    e = style.evaluate_length(tiny, sr.load(), takes, labels, 30, load_norm_stats(), limit=3)
+    g = e["groups"]["dataset-2 locomotion"]
+    assert g["moved_cm"] > 0.0
+    md = style_report.markdown({"lengths": {"30": e}, "seconds": 1, "machine": "test"}, None)
+    pct = style_report.pct
+    assert (f"| 30 | dataset-2 locomotion | 3 | {pct(g['capture'])} | {pct(g['auto'])} | {pct(g['asked'])} | "
+            f"{pct(g['asked_other'])} | {pct(g['as_own'])} | {g['moved_cm']:.1f} |") in md
+    assert (f"| 30 | dataset-2 locomotion | {g['l2p']['own']:.3f} | {g['l2p']['auto']:.3f} | {g['l2q']['own']:.3f} | "
+            f"{g['l2q']['auto']:.3f} | {g['foot_skate']['capture']:.2f} / {g['foot_skate']['auto']:.2f} / "
+            f"{g['foot_skate']['asked_other']:.2f} |") in md
 
 
 def test_the_section_is_replaced_its_diagnosis_kept_and_eval_report_keeps_it(tmp_path):
