@@ -3,7 +3,9 @@
 A model carries (all strings) ``phasebetween.fingerprint`` = features.fingerprint(),
 ``phasebetween.contract`` = json of features.contract(), ``phasebetween.styles`` (json list)
 and ``phasebetween.info`` (json dict with at least name, licence, fps, max_gap_s, ...); exported models
-also carry ``phasebetween.weights_sha256`` (see :mod:`.integrity`), checked on load.
+also carry ``phasebetween.weights_sha256`` (see :mod:`.integrity`), checked on load, and
+``phasebetween.recipe`` (json list of the training stages the weights went through, each
+{"stage": recipe file name or null, "config": settings}; training/recipe.py), which the runtime ignores.
 Input ``X`` (batch, INPUT.size) float32; outputs ``Y`` (batch, OUTPUT.size), ``G`` (batch, experts).
 """
 from __future__ import annotations
@@ -18,24 +20,28 @@ KEY_FINGERPRINT = "phasebetween.fingerprint"
 KEY_CONTRACT = "phasebetween.contract"
 KEY_STYLES = "phasebetween.styles"
 KEY_INFO = "phasebetween.info"
+KEY_RECIPE = "phasebetween.recipe"
 INPUT_NAME = "X"
 OUTPUT_NAME = "Y"
 GATING_NAME = "G"
 REQUIRED_INFO = ("name", "licence", "fps", "max_gap_s")
 
 
-def metadata_for_export(info: dict) -> dict[str, str]:
-    """The metadata_props an exporter writes (info must hold at least REQUIRED_INFO)."""
+def metadata_for_export(info: dict, recipe: list[dict] | None = None) -> dict[str, str]:
+    """The metadata_props an exporter writes (info must hold at least REQUIRED_INFO; the recipe when known)."""
     missing = [k for k in REQUIRED_INFO if k not in info]
     if missing:
         raise ValueError(f"model info lacks {missing}")
     c = features.contract()
-    return {
+    meta = {
         KEY_FINGERPRINT: features.fingerprint(),
         KEY_CONTRACT: json.dumps(c, sort_keys=True),
         KEY_STYLES: json.dumps(c["styles"]),
         KEY_INFO: json.dumps(info, sort_keys=True),
     }
+    if recipe:
+        meta[KEY_RECIPE] = json.dumps(recipe, sort_keys=True)
+    return meta
 
 
 def _loads(meta: dict, key: str, where: str):

@@ -8,7 +8,9 @@ The graph takes raw features ``X`` (batch, INPUT.size) and returns raw outputs
 ``Y`` (batch, OUTPUT.size) and gate weights ``G`` (batch, experts).  Metadata:
 fingerprint, contract (skeleton + layouts + fps + styles), styles, an info
 JSON with the name, licence, training data, training config and validation
-metrics, and the sha256 of the weights (model_runtime.integrity).  Refuses to
+metrics, the training recipe of every stage the weights went through (from the
+checkpoint), and the sha256 of the weights (model_runtime.integrity), all under
+the names of model_runtime.contract.  Refuses to
 write a model whose onnxruntime outputs differ from torch by 1e-4 or more on
 normalised outputs of a batch of real samples.
 """
@@ -21,8 +23,9 @@ import pathlib
 import numpy as np
 import torch
 
+from model_runtime import contract, integrity
 from model_runtime import features as FT
-from model_runtime import integrity
+from training import recipe
 from training.common import REPO, RUNS
 from training.moe import MoE, MoEConfig, n_parameters
 
@@ -43,7 +46,7 @@ class _Export(torch.nn.Module):
 
 def load_model(run: str, checkpoint: pathlib.Path | None = None) -> tuple[MoE, dict]:
     """The run's checkpoint (``runs/<run>/checkpoint.pt``, or ``checkpoint``) -> (model in eval mode, state)."""
-    st = torch.load(checkpoint or RUNS / run / "checkpoint.pt", weights_only=False)
+    st = torch.load(checkpoint or RUNS / run / "checkpoint.pt", weights_only=True)
     model = MoE(MoEConfig(**st["moe_config"]))
     model.load_state_dict(st["model"])
     model.eval()
@@ -66,7 +69,8 @@ def info_dict(st: dict, model: MoE, metrics: dict | None, run: str) -> dict:
         "epochs": st["epoch"],
         "training_config": {"moe": st["moe_config"], "samples": st["sample_config"], "args": st["args"]},
         "history": st["history"],
-        "base_model": st.get("base_info"),    # a fine-tuning run: the run it started from (else None)
+        # a fine-tuning run: the run it started from (else None); its recipe is in the recipe metadata
+        "base_model": {k: v for k, v in st["base_info"].items() if k != "recipe"} if st.get("base_info") else None,
         "validation_metrics": metrics or {},
     }
 
@@ -96,13 +100,7 @@ def export(run: str, out: pathlib.Path, metrics: dict | None = None, check_batch
                       opset_version=17, dynamo=False)
     model.eval()  # the exporter restores the wrapper's mode recursively
     m = onnx.load(str(tmp))
-    contract = FT.contract()
-    meta = {
-        "phasebetween.fingerprint": FT.fingerprint(),
-        "phasebetween.contract": json.dumps(contract, sort_keys=True),
-        "phasebetween.styles": json.dumps(contract["styles"]),
-        "phasebetween.info": json.dumps(info_dict(st, model, metrics, run), sort_keys=True),
-    }
+    meta = contract.metadata_for_export(info_dict(st, model, metrics, run), recipe.stages(st))
     save_with_metadata(m, meta, tmp)
     tmp.write_bytes(integrity.stamped(tmp.read_bytes()))  # the weights hash, checked on every load
     # parity on a batch of real (or random) inputs

@@ -8,6 +8,7 @@ import argparse
 import json
 import pathlib
 
+from model_runtime import contract
 from training.export_onnx import DEFAULT_OUT
 
 
@@ -33,15 +34,15 @@ def write_card(model: pathlib.Path) -> pathlib.Path:
     import onnx
     m = onnx.load(str(model), load_external_data=False)
     meta = {p.key: p.value for p in m.metadata_props}
-    info = json.loads(meta["phasebetween.info"])
-    styles = json.loads(meta["phasebetween.styles"])
+    info = json.loads(meta[contract.KEY_INFO])
+    styles = json.loads(meta[contract.KEY_STYLES])
     cfg = info["training_config"]
     hist = info.get("history", {})
     lines = [
         f"# Model card: {info['name']}",
         "",
         f"File: `{model.name}` ({model.stat().st_size / 1e6:.1f} MB, fp32 ONNX, opset 17). "
-        f"Feature fingerprint `{meta['phasebetween.fingerprint']}`.",
+        f"Feature fingerprint `{meta[contract.KEY_FINGERPRINT]}`.",
         "",
         "## Licence",
         "",
@@ -82,6 +83,10 @@ def write_card(model: pathlib.Path) -> pathlib.Path:
                      f"step ({100 * scfg.get('fresh_share', 0):.0f} % of cold starts), and "
                      f"{100 * scfg.get('phaseless_history', 0):.0f} % of the samples with history without phases "
                      "before the key.")
+    stages = json.loads(meta.get(contract.KEY_RECIPE, "[]"))
+    if stages:
+        named = [f"`training/recipes/{s['stage']}.toml`" if s.get("stage") else "settings of its own" for s in stages]
+        lines.append(f"- Recipe: {', then '.join(named)} (the settings are in its `{contract.KEY_RECIPE}` metadata).")
     if hist.get("val"):
         lines.append(f"- Final normalised MSE: train {hist['train'][-1]:.4f} (with dropout), validation "
                      f"{hist['val'][-1]:.4f}, validation cold start {hist['val_cold'][-1]:.4f}.")

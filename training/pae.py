@@ -156,7 +156,7 @@ def load_weights(path) -> tuple[PAE, dict]:
             meta = json.loads(str(z["__meta__"]))
             state = {k: torch.from_numpy(z[k]) for k in z.files if k != "__meta__"}
     else:
-        st = torch.load(path, weights_only=False)
+        st = torch.load(path, weights_only=True)
         meta = {"config": st["config"], "history": st["history"], "args": st["args"]}
         state = st["model"]
     model = PAE(PAEConfig(**meta["config"]))

@@ -15,7 +15,9 @@ committed ``training/assets/pae.npz`` by default).
 Graph: ``X`` (B, INPUT.size) raw in-betweener input (the phase block is ignored)
 -> ``P`` (B, 13, 5, 3) = (A sin 2 pi phi, A cos 2 pi phi, f in Hz) per key and
 channel, keys at -1 s .. +1 s around the fed frame (``model_runtime.features.KEY_TIMES``).
-Checkpoints every epoch and resumes like the other steps.
+The defaults are the shipped recipe, ``training/recipes/phase_init.toml``.
+Checkpoints every epoch with the recipe it follows and resumes like the other
+steps (other settings are refused).
 """
 from __future__ import annotations
 
@@ -29,7 +31,10 @@ import numpy as np
 import torch
 import torch.nn as nn
 
+from model_runtime import contract
 from model_runtime import features as FT
+from model_runtime import phase_init as rt_phase_init
+from training import recipe
 from training.common import REPO, RUNS, Progress, save_checkpoint, write_json
 from training.samples import SampleBank, SampleConfig
 
@@ -37,6 +42,7 @@ DEFAULT_OUT = REPO / "phasebetween_addon" / "models" / "phase_init.onnx"
 N_MAIN = FT.MAIN.stop - FT.MAIN.start
 N_OUT = FT.TRAJ_KEYS * FT.PHASE_CHANNELS * 3
 COLD_SHARE, PARTIAL_SHARE = 0.6, 0.2   # the rest has 1 s of real history (the longest the features see)
+RECIPE = recipe.defaults("phase_init")
 
 
 class PhaseInit(nn.Module):
@@ -81,13 +87,14 @@ def draw(bank: SampleBank, rng: np.random.Generator, n: int):
 
 
 def parser():
+    """The options; the recipe's defaults are training/recipes/phase_init.toml."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--epochs", type=int, default=6)
-    ap.add_argument("--samples", type=int, default=400_000)
-    ap.add_argument("--batch", type=int, default=512)
-    ap.add_argument("--lr", type=float, default=1e-3)
-    ap.add_argument("--hidden", type=int, default=512)
-    ap.add_argument("--seed", type=int, default=4711)
+    ap.add_argument("--epochs", type=int, default=RECIPE["epochs"])
+    ap.add_argument("--samples", type=int, default=RECIPE["samples"])
+    ap.add_argument("--batch", type=int, default=RECIPE["batch"])
+    ap.add_argument("--lr", type=float, default=RECIPE["lr"])
+    ap.add_argument("--hidden", type=int, default=RECIPE["hidden"])
+    ap.add_argument("--seed", type=int, default=RECIPE["seed"])
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--run", default="phase_init")
     ap.add_argument("--out", type=pathlib.Path, default=DEFAULT_OUT)
@@ -114,11 +121,13 @@ def train(a, bank, vbank, rdir: pathlib.Path) -> PhaseInit:
     ckpt = rdir / "checkpoint.pt"
     epoch, history = 0, {"train": [], "val": [], "val_zero": None, "epoch_s": []}
     if ckpt.exists():
-        st = torch.load(ckpt, weights_only=False)
+        st = torch.load(ckpt, weights_only=True)
+        checked = recipe.check_resume(st, "phase_init", a, ckpt)
         model.load_state_dict(st["model"]); opt.load_state_dict(st["opt"])
         epoch, history = st["epoch"], st["history"]
         torch.set_rng_state(st["torch_rng"])
-        print(f"{rdir.name}: resumed at epoch {epoch}", flush=True)
+        print(f"{rdir.name}: resumed at epoch {epoch}" + ("" if checked else " (its checkpoint records no recipe)"),
+              flush=True)
     else:
         Xs, Ts = draw(bank, np.random.default_rng(1), 100_000)
         for name, v in (("x", Xs), ("y", Ts)):
@@ -154,7 +163,8 @@ def train(a, bank, vbank, rdir: pathlib.Path) -> PhaseInit:
         history["val"].append(val_loss(model, Xv, Tv))
         history["epoch_s"].append(time.time() - te)
         save_checkpoint(ckpt, {"model": model.state_dict(), "opt": opt.state_dict(), "epoch": epoch,
-                               "history": history, "hidden": a.hidden, "torch_rng": torch.get_rng_state()})
+                               "history": history, "hidden": a.hidden, "torch_rng": torch.get_rng_state(),
+                               "recipe": recipe.record("phase_init", a)})
         write_json(rdir / "history.json", history)
         print(f"{rdir.name}: epoch {epoch}/{a.epochs} train {history['train'][-1]:.4f} val {history['val'][-1]:.4f} "
               f"(zero phases: {history['val_zero']:.4f}; {history['epoch_s'][-1]:.0f} s, checkpoint saved)", flush=True)
@@ -165,12 +175,13 @@ def train(a, bank, vbank, rdir: pathlib.Path) -> PhaseInit:
 
 
 def export(rdir: pathlib.Path, out: pathlib.Path) -> pathlib.Path:
-    """runs/<run>/checkpoint.pt -> ONNX graph X -> P with fingerprint and info metadata; ORT parity < 1e-4."""
+    """runs/<run>/checkpoint.pt -> ONNX graph X -> P with fingerprint, role, info and recipe metadata (the names
+    of model_runtime.contract and model_runtime.phase_init); ORT parity < 1e-4."""
     import onnx
     import onnxruntime as ort
     from training.export_onnx import LICENCE, save_with_metadata
 
-    st = torch.load(rdir / "checkpoint.pt", weights_only=False)
+    st = torch.load(rdir / "checkpoint.pt", weights_only=True)
     model = PhaseInit(st["hidden"])
     model.load_state_dict(st["model"])
     model.eval()
@@ -182,8 +193,11 @@ def export(rdir: pathlib.Path, out: pathlib.Path) -> pathlib.Path:
     info = {"name": "PhaseBetween phase initializer", "licence": LICENCE, "licence_spdx": "CC-BY-NC-4.0",
             "epochs": st["epoch"], "history": st["history"], "hidden": st["hidden"],
             "output": "P (batch, 13 keys, 5 channels, 3) = (A sin 2 pi phi, A cos 2 pi phi, f Hz)"}
-    save_with_metadata(m, {"phasebetween.fingerprint": FT.fingerprint(), "phasebetween.role": "phase_init",
-                           "phasebetween.info": json.dumps(info, sort_keys=True)}, tmp)
+    meta = {contract.KEY_FINGERPRINT: FT.fingerprint(), rt_phase_init.KEY_ROLE: rt_phase_init.ROLE,
+            contract.KEY_INFO: json.dumps(info, sort_keys=True)}
+    if recipe.stages(st):
+        meta[contract.KEY_RECIPE] = json.dumps(recipe.stages(st), sort_keys=True)
+    save_with_metadata(m, meta, tmp)
     X = np.random.default_rng(0).standard_normal((16, FT.INPUT.size)).astype(np.float32)
     X[:, FT.MAIN] = X[:, FT.MAIN] * model.x_std.numpy() + model.x_mean.numpy()
     p_ort = ort.InferenceSession(str(tmp), providers=["CPUExecutionProvider"]).run(["P"], {"X": X})[0]

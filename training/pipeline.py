@@ -1,5 +1,10 @@
 """Run the whole training pipeline in order; every step resumes where it stopped.
 
+The recipe of each training stage is its file in ``training/recipes/`` (``pae``, ``moe``, ``moe_ft``,
+``phase_init``; see training/recipe.py): the pipeline passes each script the settings of its stage's
+file that differ from the script's defaults, plus the epochs and samples, which its options below
+override.
+
     python -m training.pipeline                  # prepare -> PAE + phases -> MoE -> fine-tune -> ONNX -> phase initializer
     python -m training.pipeline --ablation       # also the no-phase ablation at the same budget (runs/moe_nophase*)
     python -m training.pipeline --dry-run        # print the commands only
@@ -41,6 +46,7 @@ import subprocess
 import sys
 import time
 
+from training import recipe
 from training.common import REPO, RUNS
 
 FINE_TUNE_RUN = "moe_ft"
@@ -59,15 +65,15 @@ def pae_finished(epochs: int, samples: int) -> bool:
 
 def commands(a) -> list[list[str]]:
     py = [sys.executable, "-m"]
+    threads = ["--threads", str(a.threads)]
     prep = py + ["training.prepare", "--workers", str(a.threads)] + (["--data", str(a.data)] if a.data else [])
-    pae = py + ["training.train_pae", "--epochs", str(a.pae_epochs), "--samples", str(a.pae_samples),
-                "--threads", str(a.threads)]
+    pae = py + ["training.train_pae"] + recipe.flags("pae", epochs=a.pae_epochs, samples=a.pae_samples) + threads
     if pae_finished(a.pae_epochs, a.pae_samples):
         pae.append("--extract-only")
-    moe = ["--epochs", str(a.epochs), "--samples", str(a.samples), "--threads", str(a.threads)]
-    ft_settings = ["--epochs", str(a.ft_epochs), "--samples", str(a.samples), "--lr", "2.5e-4", "--seed", "34567",
-                   "--fresh-share", "0.25", "--phaseless-history", "0.2", "--threads", str(a.threads)]
-    fine_tune = ["--run", FINE_TUNE_RUN, "--init-from", "runs/moe/checkpoint.pt"] + ft_settings
+    moe = recipe.flags("moe", epochs=a.epochs, samples=a.samples or recipe.load("moe")["samples"]) + threads
+    ft_settings = recipe.flags("moe_ft", epochs=a.ft_epochs, samples=a.samples or recipe.load("moe_ft")["samples"],
+                               init_from=None) + threads
+    fine_tune = ["--run", FINE_TUNE_RUN, "--init-from", recipe.load("moe_ft")["init_from"]] + ft_settings
     steps = [prep, pae, py + ["training.train_moe"] + moe, py + ["training.train_moe"] + fine_tune]
     if a.ablation:      # the same budget as the shipped model: base run + fine-tuning, gating input zeroed
         steps += [py + ["training.train_moe", "--zero-phase"] + moe,
@@ -75,7 +81,7 @@ def commands(a) -> list[list[str]]:
                         f"runs/{ABLATION_RUN}/checkpoint.pt"] + ft_settings]
         if not a.skip_export:
             steps.append(py + ["training.export_onnx", "--run", ABLATION_FINE_TUNE_RUN, "--out", ABLATION_MODEL])
-    init = py + ["training.phase_init", "--epochs", "6", "--samples", "400000", "--threads", str(a.threads)]
+    init = py + ["training.phase_init"] + recipe.flags("phase_init") + threads
     if a.skip_export:
         steps.append(init + ["--no-export"])
     else:
@@ -86,11 +92,13 @@ def commands(a) -> list[list[str]]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", default=None, help="dataset folder (default: training.data_access.dataset_root())")
-    ap.add_argument("--pae-epochs", type=int, default=8)
-    ap.add_argument("--pae-samples", type=int, default=50_000)
-    ap.add_argument("--epochs", type=int, default=14)
-    ap.add_argument("--samples", type=int, default=500_000)
-    ap.add_argument("--ft-epochs", type=int, default=10, help="epochs of the fine-tuning run")
+    pae, moe, ft = recipe.load("pae"), recipe.load("moe"), recipe.load("moe_ft")
+    ap.add_argument("--pae-epochs", type=int, default=pae["epochs"])
+    ap.add_argument("--pae-samples", type=int, default=pae["samples"])
+    ap.add_argument("--epochs", type=int, default=moe["epochs"], help="epochs of the base run")
+    ap.add_argument("--samples", type=int, default=None,
+                    help="samples per epoch of the base run and the fine-tuning (default: their recipes')")
+    ap.add_argument("--ft-epochs", type=int, default=ft["epochs"], help="epochs of the fine-tuning run")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--ablation", action="store_true", help="also train the no-phase ablation")
     ap.add_argument("--skip-export", action="store_true")

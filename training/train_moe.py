@@ -2,22 +2,25 @@
 
     python -m training.train_moe --epochs 14 --samples 500000 --threads 2               # the shipped run (runs/moe)
     python -m training.train_moe --epochs 14 --samples 500000 --threads 1 --zero-phase  # no-phase ablation (runs/moe_nophase)
-    python -m training.train_moe [--epochs 16] [--samples 600000] [--batch 512] [--lr 5e-4] [--seed 23456]
+    python -m training.train_moe [--epochs 14] [--samples 500000] [--batch 512] [--lr 5e-4] [--seed 23456]
                                  [--experts 8] [--hidden 512] [--run NAME] [--stop-after N]
                                  [--fresh-share F] [--phaseless-history F] [--init-from MODEL]
 
-``--init-from`` starts from the weights (and z-score statistics) of an exported
-``.onnx`` model or a ``runs/<run>/checkpoint.pt`` instead of random ones: a
-fine-tuning run with its own cosine schedule.
+The defaults are the shipped base run's recipe, ``training/recipes/moe.toml``;
+``training/recipes/moe_ft.toml`` is the fine-tuning's. ``--init-from`` starts
+from the weights (and z-score statistics) of an exported ``.onnx`` model or a
+``runs/<run>/checkpoint.pt`` instead of random ones: a fine-tuning run with its
+own cosine schedule.
 
 Needs ``python -m training.prepare`` and ``python -m training.train_pae``.
 Draws fresh random samples every epoch (training split, standard + mirrored,
 targets 1..60 frames ahead, 25 % cold starts, 30 % style dropout), z-scores
 with statistics computed once from the training split, and minimises the MSE
 of normalised outputs with AdamW (decoupled, normalised weight decay) under a
-cosine schedule.  Checkpoints every epoch to ``runs/<run>/checkpoint.pt`` and
-resumes from it (rerun the same command; ``--stop-after N`` ends this
-invocation once N epochs are done); prints progress with an ETA; logs train and
+cosine schedule.  Checkpoints every epoch to ``runs/<run>/checkpoint.pt`` with
+the recipe it follows and resumes from it (rerun the same command: other
+settings are refused; ``--stop-after N`` ends this invocation once N epochs are
+done); prints progress with an ETA; logs train and
 validation loss to ``runs/<run>/history.json``.  Deterministic for a fixed seed
 and thread count; a resumed run equals an uninterrupted one (the torch random
 state is checkpointed too).
@@ -34,6 +37,8 @@ import time
 import numpy as np
 import torch
 
+from model_runtime import contract
+from training import recipe
 from training.common import RUNS, Progress, prepared_dir, save_checkpoint, split_takes, write_json
 from training.moe import MoE, MoEConfig, n_parameters
 from training.prepare import load_prepared
@@ -41,6 +46,7 @@ from training.samples import SampleBank, SampleConfig
 from training.train_pae import phases_dir
 
 CHUNK = 65536
+RECIPE = recipe.defaults("train_moe")
 
 
 def load_banks(prepared=None, phases=None):
@@ -104,47 +110,53 @@ def evaluate(model, Xv, Yv):
 
 
 def starting_point(path: pathlib.Path) -> tuple[dict, dict]:
-    """(MoE state dict with the z-score buffers, base run info {epochs, history, training_config}) of an exported
-    ``.onnx`` model or a ``checkpoint.pt`` (a bare state dict has no run info: its values are None)."""
+    """(MoE state dict with the z-score buffers, base run info {epochs, history, training_config, recipe}) of an
+    exported ``.onnx`` model or a ``checkpoint.pt`` (a bare state dict has no run info: its values are None)."""
     if path.suffix == ".onnx":
         import onnx
         from onnx import numpy_helper
         m = onnx.load(str(path))
         state = {i.name.removeprefix("model."): torch.from_numpy(numpy_helper.to_array(i).copy())
                  for i in m.graph.initializer}
-        info = json.loads({p.key: p.value for p in m.metadata_props}.get("phasebetween.info", "{}"))
-        return state, {k: info.get(k) for k in ("epochs", "history", "training_config")}
-    st = torch.load(path, weights_only=False)
+        meta = {p.key: p.value for p in m.metadata_props}
+        info = json.loads(meta.get(contract.KEY_INFO, "{}"))
+        stages = json.loads(meta.get(contract.KEY_RECIPE, "[]"))
+        return state, {**{k: info.get(k) for k in ("epochs", "history", "training_config")}, "recipe": stages}
+    st = torch.load(path, weights_only=True)
     if "model" not in st:
-        return st, {"epochs": None, "history": None, "training_config": None}
+        return st, {"epochs": None, "history": None, "training_config": None, "recipe": []}
     return st["model"], {"epochs": st.get("epoch"), "history": st.get("history"),
                          "training_config": {"moe": st.get("moe_config"), "samples": st.get("sample_config"),
-                                             "args": st.get("args")}}
+                                             "args": st.get("args")},
+                         "recipe": recipe.stages(st)}
 
 
 def parser() -> argparse.ArgumentParser:
+    """The options; the recipe's defaults are training/recipes/moe.toml."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--epochs", type=int, default=16)
-    ap.add_argument("--samples", type=int, default=600_000, help="samples per epoch")
-    ap.add_argument("--batch", type=int, default=512)
-    ap.add_argument("--lr", type=float, default=5e-4)
-    ap.add_argument("--wd", type=float, default=1e-4)
-    ap.add_argument("--experts", type=int, default=8)
-    ap.add_argument("--hidden", type=int, default=512)
-    ap.add_argument("--seed", type=int, default=23456)
+    ap.add_argument("--epochs", type=int, default=RECIPE["epochs"])
+    ap.add_argument("--samples", type=int, default=RECIPE["samples"], help="samples per epoch")
+    ap.add_argument("--batch", type=int, default=RECIPE["batch"])
+    ap.add_argument("--lr", type=float, default=RECIPE["lr"])
+    ap.add_argument("--wd", type=float, default=RECIPE["wd"])
+    ap.add_argument("--experts", type=int, default=RECIPE["experts"])
+    ap.add_argument("--hidden", type=int, default=RECIPE["hidden"])
+    ap.add_argument("--seed", type=int, default=RECIPE["seed"])
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--zero-phase", action="store_true", help="no-phase ablation: gating input zeroed")
-    ap.add_argument("--fresh-share", type=float, default=0.0,
+    ap.add_argument("--zero-phase", action="store_true", default=RECIPE["zero_phase"],
+                    help="no-phase ablation: gating input zeroed")
+    ap.add_argument("--fresh-share", type=float, default=RECIPE["fresh_share"],
                     help="share of cold / phaseless samples at a gap's first step (every phase key zero)")
-    ap.add_argument("--phaseless-history", type=float, default=0.0,
+    ap.add_argument("--phaseless-history", type=float, default=RECIPE["phaseless_history"],
                     help="share of samples with history whose phases start at the key, as at runtime")
-    ap.add_argument("--init-from", type=pathlib.Path, default=None, metavar="MODEL",
+    ap.add_argument("--init-from", type=pathlib.Path, default=RECIPE["init_from"], metavar="MODEL",
                     help="start from an exported .onnx model or a checkpoint.pt (fine-tuning)")
     ap.add_argument("--run", default=None, help="run name (default moe or moe_nophase)")
     ap.add_argument("--stop-after", type=int, default=None, metavar="N",
                     help="end this invocation once N epochs are done (rerun to resume)")
-    ap.add_argument("--norm-samples", type=int, default=200_000, help="samples for the z-score statistics")
-    ap.add_argument("--val-samples", type=int, default=16_384,
+    ap.add_argument("--norm-samples", type=int, default=RECIPE["norm_samples"],
+                    help="samples for the z-score statistics")
+    ap.add_argument("--val-samples", type=int, default=RECIPE["val_samples"],
                     help="validation samples with history (half as many cold starts)")
     return ap
 
@@ -162,13 +174,15 @@ def train(a, bank: SampleBank, vbank: SampleBank, rdir) -> dict:
     epoch, history = 0, {"train": [], "val": [], "val_cold": [], "epoch_s": []}
     base_info = None
     if ckpt.exists():
-        st = torch.load(ckpt, weights_only=False)
+        st = torch.load(ckpt, weights_only=True)
+        checked = recipe.check_resume(st, "train_moe", a, ckpt)
         model.load_state_dict(st["model"]); opt.load_state_dict(st["opt"])
         epoch, history = st["epoch"], st["history"]
         base_info = st.get("base_info")
         if "torch_rng" in st:      # older checkpoints lack it: the run then continues with a fresh stream
             torch.set_rng_state(st["torch_rng"])
-        print(f"{run}: resumed at epoch {epoch}", flush=True)
+        print(f"{run}: resumed at epoch {epoch}" + ("" if checked else " (its checkpoint records no recipe)"),
+              flush=True)
     elif a.init_from:
         state, base_info = starting_point(a.init_from)
         model.load_state_dict(state)
@@ -213,7 +227,8 @@ def train(a, bank: SampleBank, vbank: SampleBank, rdir) -> dict:
                                "history": history, "moe_config": dataclasses.asdict(mcfg),
                                "sample_config": dataclasses.asdict(scfg),
                                "args": {k: str(v) if isinstance(v, pathlib.Path) else v for k, v in vars(a).items()},
-                               "torch_rng": torch.get_rng_state(), "base_info": base_info})
+                               "torch_rng": torch.get_rng_state(), "base_info": base_info,
+                               "recipe": recipe.record("train_moe", a)})
         torch.save(model.state_dict(), rdir / f"epoch{epoch:03d}.pt")   # for equal-budget ablation comparisons
         write_json(rdir / "history.json", history)
         print(f"{run}: epoch {epoch}/{a.epochs} train {history['train'][-1]:.4f} val {history['val'][-1]:.4f} "

@@ -1,14 +1,16 @@
 """Train the Periodic Autoencoder and extract per-frame phases for every take.
 
     python -m training.train_pae --epochs 8 --samples 50000     # the shipped run (857 s on 2 CPU cores)
-    python -m training.train_pae [--epochs 12] [--samples 60000] [--batch 256] [--lr 1e-3] [--seed 23456]
+    python -m training.train_pae [--epochs 8] [--samples 50000] [--batch 256] [--lr 1e-3] [--seed 23456]
                                  [--threads 2] [--stop-after N]
     python -m training.train_pae --extract-only      # phases from runs/pae, or else the committed weights
     python -m training.train_pae --save-weights training/assets/pae.npz
 
-Trains on the training split (standard + mirrored takes), checkpoints every
-epoch to ``runs/pae/checkpoint.pt`` and resumes from it (rerun the same
-command; ``--stop-after N`` ends this invocation once N epochs are done); then
+The defaults are the shipped recipe, ``training/recipes/pae.toml``. Trains on
+the training split (standard + mirrored takes), checkpoints every epoch to
+``runs/pae/checkpoint.pt`` with the recipe it follows and resumes from it
+(rerun the same command: other settings are refused; ``--stop-after N`` ends
+this invocation once N epochs are done); then
 writes ``runs/pae/final.json`` (run id, loss history) and
 ``.cache/phases/<run-id>/<take>.npz`` with ``std_phase``/``mir_phase`` arrays
 (F, C, 3) = (phi in cycles, f in Hz, A) for every take, validation included
@@ -32,6 +34,7 @@ import time
 import numpy as np
 import torch
 
+from training import recipe
 from training.common import REPO, RUNS, Progress, prepared_dir, save_checkpoint, split_takes, write_json
 from training.pae import PAE, PAEConfig, load_weights, root_space_velocities, save_weights, windows
 from training.prepare import load_prepared
@@ -39,6 +42,7 @@ from training.prepare import load_prepared
 RUN_DIR = RUNS / "pae"
 CKPT = RUN_DIR / "checkpoint.pt"
 SHIPPED_WEIGHTS = REPO / "training" / "assets" / "pae.npz"
+RECIPE = recipe.defaults("train_pae")
 
 
 def curves_of(take: dict, prefix: str, cfg: PAEConfig) -> np.ndarray:
@@ -79,10 +83,12 @@ def train(args, run_dir: pathlib.Path = RUN_DIR, prepared: pathlib.Path | None =
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=args.epochs * steps_per_epoch, eta_min=args.lr * 0.01)
     epoch, history = 0, []
     if ckpt.exists():
-        st = torch.load(ckpt, weights_only=False)
+        st = torch.load(ckpt, weights_only=True)
+        checked = recipe.check_resume(st, "train_pae", args, ckpt)
         model.load_state_dict(st["model"]); opt.load_state_dict(st["opt"]); sched.load_state_dict(st["sched"])
         epoch, history = st["epoch"], st["history"]
-        print(f"pae: resumed at epoch {epoch}", flush=True)
+        print(f"pae: resumed at epoch {epoch}" + ("" if checked else " (its checkpoint records no recipe)"),
+              flush=True)
     prog = Progress("pae train", args.epochs * steps_per_epoch)
     stop = min(args.epochs, getattr(args, "stop_after", None) or args.epochs)
     while epoch < stop:
@@ -103,14 +109,15 @@ def train(args, run_dir: pathlib.Path = RUN_DIR, prepared: pathlib.Path | None =
         epoch += 1
         history.append(float(np.mean(losses)))
         save_checkpoint(ckpt, {"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
-                               "epoch": epoch, "history": history, "config": dataclasses.asdict(cfg), "args": vars(args)})
+                               "epoch": epoch, "history": history, "config": dataclasses.asdict(cfg),
+                               "args": vars(args), "recipe": recipe.record("train_pae", args)})
         print(f"pae: epoch {epoch} mean loss {history[-1]:.5f} (checkpoint saved)", flush=True)
     if epoch < args.epochs:
         print(f"pae: stopped after epoch {epoch} of {args.epochs}; rerun to resume", flush=True)
         return False
     digest = hashlib.sha256(ckpt.read_bytes()).hexdigest()[:12]
     write_json(run_dir / "final.json", {"run_id": digest, "history": history, "config": dataclasses.asdict(cfg),
-                                        "args": vars(args)})
+                                        "args": vars(args), "recipe": recipe.record("train_pae", args)})
     return True
 
 
@@ -159,24 +166,29 @@ def take_phases(model: PAE, curves: np.ndarray) -> np.ndarray:
     return np.concatenate(phis).astype(np.float32)
 
 
-def main(argv=None):
+def parser() -> argparse.ArgumentParser:
+    """The options; the recipe's defaults are training/recipes/pae.toml."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--epochs", type=int, default=12)
-    ap.add_argument("--samples", type=int, default=60000, help="windows per epoch")
-    ap.add_argument("--batch", type=int, default=256)
-    ap.add_argument("--lr", type=float, default=1e-3)
-    ap.add_argument("--seed", type=int, default=23456)
+    ap.add_argument("--epochs", type=int, default=RECIPE["epochs"])
+    ap.add_argument("--samples", type=int, default=RECIPE["samples"], help="windows per epoch")
+    ap.add_argument("--batch", type=int, default=RECIPE["batch"])
+    ap.add_argument("--lr", type=float, default=RECIPE["lr"])
+    ap.add_argument("--seed", type=int, default=RECIPE["seed"])
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--stop-after", type=int, default=None, metavar="N",
                     help="end this invocation once N epochs are done (rerun to resume)")
     ap.add_argument("--extract-only", action="store_true")
     ap.add_argument("--save-weights", type=pathlib.Path, default=None, metavar="NPZ",
                     help="write the checkpoint's weights to NPZ and exit")
-    a = ap.parse_args(argv)
+    return ap
+
+
+def main(argv=None):
+    a = parser().parse_args(argv)
     t0 = time.time()
     if a.save_weights:
         meta = json.loads((RUN_DIR / "final.json").read_text())
-        save_weights(torch.load(CKPT, weights_only=False)["model"], a.save_weights, PAEConfig(),
+        save_weights(torch.load(CKPT, weights_only=True)["model"], a.save_weights, PAEConfig(),
                      run_id=meta["run_id"], history=meta["history"], args=meta["args"])
         print(f"pae: wrote {a.save_weights} ({a.save_weights.stat().st_size / 1e6:.2f} MB)")
         return

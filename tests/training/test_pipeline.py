@@ -17,10 +17,10 @@ import onnxruntime as ort
 import pytest
 import torch
 
-from model_runtime import bvh, features as FT, motion
+from model_runtime import bvh, contract, features as FT, motion
 from model_runtime.session import ModelSession
 from model_runtime.styles import STYLES
-from training import export_onnx, train_moe, train_pae
+from training import export_onnx, phase_init, recipe, train_moe, train_pae
 from training.common import validation_names
 from training.prepare import code_fingerprint, find_takes, load_prepared, prepare, prepare_take
 
@@ -106,7 +106,7 @@ def pae_args(**kw):
 
 
 def pae_state(run_dir: Path):
-    st = torch.load(run_dir / "checkpoint.pt", weights_only=False)
+    st = torch.load(run_dir / "checkpoint.pt", weights_only=True)
     return st["history"], st["model"]
 
 
@@ -141,6 +141,17 @@ def test_pae_depends_on_the_seed(prepared, work, pae_run):
     run = work / "pae_seed"
     train_pae.train(pae_args(seed=6), run, prepared)
     assert pae_state(run)[0] != pae_state(pae_run)[0]
+
+
+def test_pae_resume_refuses_other_settings(prepared, work, pae_run):
+    st = torch.load(pae_run / "checkpoint.pt", weights_only=True)
+    assert st["recipe"] == {"stage": None, "config": {"epochs": 2, "samples": 64, "batch": 16, "lr": 1e-3, "seed": 5}}
+    run = work / "pae_refused"
+    shutil.copytree(pae_run, run)
+    with pytest.raises(SystemExit, match=r"checkpoint\.pt was trained with other settings than these.*"
+                                         r"epochs: checkpoint 2, now 3; lr: checkpoint 0\.001, now 0\.002\."):
+        train_pae.train(pae_args(epochs=3, lr=2e-3), run, prepared)
+    assert train_pae.train(pae_args(threads=2), run, prepared)     # the thread count is no part of the recipe
 
 
 @pytest.fixture(scope="module")
@@ -202,7 +213,7 @@ def test_tiny_moe_learns(moe_run):
     assert hist["train"][1] < hist["train"][0] < 1.5            # normalised MSE: 1 = predicting the mean
     assert hist["val"][1] < hist["val"][0]
     assert (moe_run / "epoch001.pt").exists() and (moe_run / "epoch002.pt").exists()
-    st = torch.load(moe_run / "checkpoint.pt", weights_only=False)
+    st = torch.load(moe_run / "checkpoint.pt", weights_only=True)
     assert st["moe_config"]["experts"] == 2 and st["moe_config"]["hidden"] == 32 and st["epoch"] == 2
 
 
@@ -211,15 +222,45 @@ def test_moe_resumed_run_equals_uninterrupted_run(banks, work, moe_run):
     h1 = moe_train(banks, run, "--stop-after", "1")
     assert len(h1["train"]) == 1
     h = moe_train(banks, run)
-    ref = torch.load(moe_run / "checkpoint.pt", weights_only=False)
-    st = torch.load(run / "checkpoint.pt", weights_only=False)
+    ref = torch.load(moe_run / "checkpoint.pt", weights_only=True)
+    st = torch.load(run / "checkpoint.pt", weights_only=True)
     assert losses(h) == losses(ref["history"])
     assert_same_state(st["model"], ref["model"])
 
 
+def test_moe_resume_refuses_other_settings(banks, work, moe_run):
+    run = work / "moe_refused"
+    moe_train(banks, run, "--stop-after", "1")
+    st = torch.load(run / "checkpoint.pt", weights_only=True)
+    assert st["recipe"]["config"] == recipe.config("train_moe", train_moe.parser().parse_args(MOE_ARGS))
+    with pytest.raises(SystemExit, match=r"moe_refused/checkpoint\.pt was trained with other settings than these, "
+                                         r"so it cannot resume: lr: checkpoint 0\.003, now 0\.001; fresh_share: "
+                                         r"checkpoint 0\.0, now 0\.5\. Rerun with the checkpoint's settings"):
+        moe_train(banks, run, "--lr", "1e-3", "--fresh-share", "0.5")
+    with pytest.raises(SystemExit, match=r"init_from: checkpoint None, now 'x\.onnx'"):
+        moe_train(banks, run, "--init-from", "x.onnx")
+    assert torch.load(run / "checkpoint.pt", weights_only=True)["epoch"] == 1   # nothing was trained
+
+
+def test_a_checkpoint_without_a_recorded_recipe_still_resumes(banks, work, moe_run, capsys):
+    """Checkpoints written before recipes were recorded resume unchecked, as before, and then record it."""
+    run = work / "moe_old_checkpoint"
+    moe_train(banks, run, "--stop-after", "1")
+    st = torch.load(run / "checkpoint.pt", weights_only=True)
+    del st["recipe"]
+    torch.save(st, run / "checkpoint.pt")
+    h = moe_train(banks, run)
+    assert "resumed at epoch 1 (its checkpoint records no recipe)" in capsys.readouterr().out
+    ref = torch.load(moe_run / "checkpoint.pt", weights_only=True)
+    assert losses(h) == losses(ref["history"])
+    st = torch.load(run / "checkpoint.pt", weights_only=True)
+    assert_same_state(st["model"], ref["model"])
+    assert st["recipe"] == ref["recipe"]
+
+
 def test_moe_depends_on_the_seed(banks, work, moe_run):
     h = moe_train(banks, work / "moe_seed", "--seed", "7")
-    ref = torch.load(moe_run / "checkpoint.pt", weights_only=False)["history"]
+    ref = torch.load(moe_run / "checkpoint.pt", weights_only=True)["history"]
     assert losses(h) != losses(ref)
 
 
@@ -257,6 +298,8 @@ def test_export_metadata_is_the_contract(exported):
     assert info["epochs"] == 2 and info["fps"] == FT.FPS and info["validation_metrics"] == {"l2p": 1.0}
     assert info["training_config"]["moe"]["experts"] == 2 and info["training_config"]["moe"]["hidden"] == 32
     assert len(info["history"]["train"]) == 2
+    (stage,) = json.loads(meta[contract.KEY_RECIPE])      # a run of its own settings, from random weights
+    assert stage == {"stage": None, "config": recipe.config("train_moe", train_moe.parser().parse_args(MOE_ARGS))}
 
 
 def test_runtime_session_accepts_the_export(exported, banks):
@@ -271,7 +314,7 @@ def test_runtime_session_accepts_the_export(exported, banks):
 def test_a_fine_tuning_run_starts_from_the_exported_weights(exported, banks, work, moe_run):
     """--init-from reads an exported model back exactly (weights and z-scores) and trains on from it, here with
     the runtime-like phase sampling."""
-    ref_st = torch.load(moe_run / "checkpoint.pt", weights_only=False)
+    ref_st = torch.load(moe_run / "checkpoint.pt", weights_only=True)
     ref, ref_hist = ref_st["model"], ref_st["history"]
     assert_same_state(train_moe.starting_point(exported)[0], ref)
     assert_same_state(train_moe.starting_point(moe_run / "checkpoint.pt")[0], ref)
@@ -280,7 +323,7 @@ def test_a_fine_tuning_run_starts_from_the_exported_weights(exported, banks, wor
                   "--fresh-share", "0.3", "--phaseless-history", "0.2")
     scratch = moe_train(banks, work / "moe_ft_scratch", "--epochs", "1", "--lr", "1e-4")
     assert h["val"][0] < scratch["val"][0]           # it did start from the trained weights
-    st = torch.load(run / "checkpoint.pt", weights_only=False)
+    st = torch.load(run / "checkpoint.pt", weights_only=True)
     assert st["sample_config"]["fresh_share"] == 0.3 and st["sample_config"]["phaseless_history"] == 0.2
     assert st["args"]["init_from"] == str(exported)
     assert st["base_info"]["epochs"] == 2 and st["base_info"]["history"]["train"] == ref_hist["train"]
@@ -299,9 +342,15 @@ def test_the_fine_tuned_export_names_its_base_run_in_metadata_and_card(banks, wo
     info = json.loads({p.key: p.value for p in onnx.load(str(out)).metadata_props}["phasebetween.info"])
     assert info["base_model"]["epochs"] == 2 and info["epochs"] == 1
     assert info["training_config"]["samples"]["fresh_share"] == 0.3
+    base, ft = json.loads({p.key: p.value for p in onnx.load(str(out)).metadata_props}[contract.KEY_RECIPE])
+    assert base["config"]["epochs"] == 2 and base["config"]["lr"] == 3e-3 and base["config"]["init_from"] is None
+    assert ft["config"]["epochs"] == 1 and ft["config"]["fresh_share"] == 0.3
+    assert ft["config"]["init_from"] == str(exported)
     card = write_card(out).read_text()
     assert "Fine-tuned from a base run of 2 epochs" in card and "3 epochs in all" in card
     assert "Non-commercial" in card and "Bandai Namco Research Inc." in card
+    assert "- Recipe: settings of its own, then settings of its own (the settings are in its " \
+           "`phasebetween.recipe`" in card
 
 
 # ---------------------------------------------------------------- phase initializer
@@ -326,8 +375,17 @@ def test_phase_initializer_learns_and_resumes(banks, work, phase_init_run):
     phase_init.train(phase_init.parser().parse_args(PHASE_INIT_ARGS + ["--stop-after", "1"]), *banks, resumed)
     assert len(json.loads((resumed / "history.json").read_text())["train"]) == 1
     phase_init.train(a, *banks, resumed)
-    assert_same_state(torch.load(resumed / "checkpoint.pt", weights_only=False)["model"],
-                      torch.load(phase_init_run / "checkpoint.pt", weights_only=False)["model"])
+    assert_same_state(torch.load(resumed / "checkpoint.pt", weights_only=True)["model"],
+                      torch.load(phase_init_run / "checkpoint.pt", weights_only=True)["model"])
+
+
+def test_phase_initializer_resume_refuses_other_settings_and_export_records_them(banks, work, phase_init_run):
+    with pytest.raises(SystemExit, match=r"hidden: checkpoint 32, now 64; seed: checkpoint 4711, now 1\."):
+        phase_init.train(phase_init.parser().parse_args(PHASE_INIT_ARGS + ["--hidden", "64", "--seed", "1"]),
+                         *banks, phase_init_run)
+    out = phase_init.export(phase_init_run, work / "init_only" / "phase_init.onnx")
+    (stage,) = json.loads({p.key: p.value for p in onnx.load(str(out)).metadata_props}[contract.KEY_RECIPE])
+    assert stage["config"] == recipe.config("phase_init", phase_init.parser().parse_args(PHASE_INIT_ARGS))
 
 
 def test_phase_initializer_export_runs_in_the_runtime(banks, work, phase_init_run, exported):
