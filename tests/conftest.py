@@ -9,12 +9,16 @@
   (unless already set), so tests never touch the user's config or extensions.
 - bpy 4.5 can hang at interpreter exit (registered classes, timers, handlers):
   after the summary, a 4.5 session ends with ``os._exit(status)``.
+- Every tier tests with one tiny model, ``tiny_model_path`` (``tiny_model``: the
+  same file as a string, as bpy properties take it), made once per session by
+  ``tools/make_tiny_model.py``.
 """
 from __future__ import annotations
 
 import importlib.util
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -22,6 +26,7 @@ from pathlib import Path
 import pytest
 
 _TESTS = Path(__file__).resolve().parent
+_REPO = _TESTS.parent
 
 
 def _load_blocker():
@@ -86,3 +91,31 @@ def pytest_unconfigure(config):
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(_exit_status)
+
+
+def _python_with_onnx() -> str | None:
+    """An interpreter that can run tools/make_tiny_model.py (it needs onnx): this one, else the dev venv's."""
+    if importlib.util.find_spec("onnx") is not None:
+        return sys.executable
+    dev = _REPO / ".venv" / ("Scripts/python.exe" if os.name == "nt" else "bin/python")
+    return str(dev) if dev.exists() else None
+
+
+@pytest.fixture(scope="session")
+def tiny_model_path(tmp_path_factory) -> Path:
+    """A real ONNX model with the real layouts and contract and random weights (tools/make_tiny_model.py defaults:
+    hidden 32, 4 experts, seed 0); it has learnt nothing."""
+    python = _python_with_onnx()
+    if python is None:
+        pytest.fail("making the tiny model needs the onnx package: run `python3.11 tools/setup.py`")
+    out = tmp_path_factory.mktemp("models") / "tiny.onnx"
+    proc = subprocess.run([python, str(_REPO / "tools" / "make_tiny_model.py"), "--out", str(out)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return out
+
+
+@pytest.fixture(scope="session")
+def tiny_model(tiny_model_path) -> str:
+    """The tiny model's path as a string."""
+    return str(tiny_model_path)

@@ -1,4 +1,4 @@
-"""Fixtures of the add-on tests: the add-on registered from the repository, a real tiny ONNX model.
+"""Fixtures of the add-on tests: the add-on enabled from the repository (the tiny model: tests/conftest.py).
 
 Quality tests are marked ``@pytest.mark.needs_model`` and take the ``quality_model`` fixture: the
 shipped model (``phasebetween_addon/models/phasebetween.onnx``); they FAIL saying so when it is
@@ -16,45 +16,30 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 MODEL_ENV = "PHASEBETWEEN_TEST_MODEL"
+ADDON_MODULE = "phasebetween_addon"
 
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "needs_model: needs the trained (shipped) model; fails if it is missing")
 
 
-def _python_with_onnx() -> str | None:
-    """An interpreter that can run tools/make_tiny_model.py (needs the onnx package)."""
-    try:
-        import onnx  # noqa: F401
-
-        return sys.executable
-    except ImportError:
-        dev = REPO / ".venv" / ("Scripts/python.exe" if os.name == "nt" else "bin/python")
-        return str(dev) if dev.exists() else None
-
-
-@pytest.fixture(scope="session")
-def tiny_model(tmp_path_factory) -> str:
-    """A real ONNX model with the real layouts and random weights (tools/make_tiny_model.py)."""
-    python = _python_with_onnx()
-    if python is None:
-        pytest.fail("making the tiny model needs the onnx package: run `python3.11 tools/setup.py`")
-    out = tmp_path_factory.mktemp("model") / "tiny.onnx"
-    subprocess.run([python, str(REPO / "tools" / "make_tiny_model.py"), "--out", str(out)], check=True,
-                   capture_output=True)
-    return str(out)
-
-
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def addon():
-    """phasebetween_addon registered as a package of the repository (unregistered at the end: 4.5 exit hang)."""
+    """phasebetween_addon of the repository enabled as Blender enables an add-on (addon_utils: registered, listed in
+    the preferences with its AddonPreferences), for one test module; disabled at its end, so a module that resets
+    to factory settings (which disables add-ons, as in Blender) leaves the next one unaffected, and nothing stays
+    registered at exit (4.5 hangs)."""
+    import addon_utils
     import bpy
 
-    import phasebetween_addon
-
-    phasebetween_addon.register()
-    yield phasebetween_addon
-    phasebetween_addon.unregister()
+    errors = []
+    module = addon_utils.enable(ADDON_MODULE, default_set=True, handle_error=errors.append)
+    assert module is not None and not errors, errors
+    assert bpy.context.preferences.addons[ADDON_MODULE].preferences is not None
+    yield module
+    addon_utils.disable(ADDON_MODULE, default_set=True, handle_error=errors.append)
+    assert not errors, errors
+    assert ADDON_MODULE not in bpy.context.preferences.addons
     assert not hasattr(bpy.types.Object, "phasebetween")
 
 

@@ -1,4 +1,4 @@
-"""Fixtures of the runtime tests: the tiny model, the model for quality tests, validation takes.
+"""Fixtures of the runtime tests: the tiny model loaded, the model for quality tests, validation takes.
 
 Quality tests are marked ``@pytest.mark.needs_model``: they use the shipped model
 (``phasebetween_addon/models/phasebetween.onnx``) and FAIL with a message saying so
@@ -25,20 +25,6 @@ WALK_TAKES = 6
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "needs_model: needs the trained (shipped) model; fails if it is missing")
-
-
-@pytest.fixture(scope="session")
-def tiny_model_path(tmp_path_factory) -> pathlib.Path:
-    """A tiny random model with the real layouts (tools/make_tiny_model.py)."""
-    import importlib.util
-
-    import onnx
-    spec = importlib.util.spec_from_file_location("make_tiny_model", REPO / "tools" / "make_tiny_model.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    path = tmp_path_factory.mktemp("models") / "tiny.onnx"
-    onnx.save(mod.build(hidden=32, experts=4, seed=0), str(path))
-    return path
 
 
 @pytest.fixture(scope="session")

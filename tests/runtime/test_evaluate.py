@@ -1,7 +1,6 @@
 """tools/evaluate.py on the test fixtures and on synthetic takes with known answers (tiny real model)."""
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import re
@@ -22,17 +21,6 @@ REPO = Path(__file__).resolve().parents[2]
 FIXTURES = REPO / "tests" / "fixtures"
 METRIC_KEYS = {"L2P", "L2Q", "NPSS", "foot_skate", "aju", "end_pos_cm", "end_rot_deg"}
 LENGTHS = (5, 15, 30)
-
-
-@pytest.fixture(scope="module")
-def tiny_model(tmp_path_factory) -> Path:
-    spec = importlib.util.spec_from_file_location("make_tiny_model", REPO / "tools" / "make_tiny_model.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    import onnx
-    path = tmp_path_factory.mktemp("model") / "tiny.onnx"
-    onnx.save(mod.build(hidden=16, experts=2, seed=3), str(path))
-    return path
 
 
 @pytest.fixture(scope="module")
