@@ -19,9 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from .runtime_bridge import InputError, runtime_module
-
-rigs = runtime_module("rigs")
+from .runtime_bridge import InputError, rigs
 
 RIGIFY_REQUIRED = ("torso", "DEF-spine", "ORG-spine")
 AUTO_RIG_PRO_MARKERS = ("c_root_master.x", "c_traj")

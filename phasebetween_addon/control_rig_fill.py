@@ -16,11 +16,7 @@ import numpy as np
 
 from . import (armature_io, control_rig, control_solver, fcurve_io, gaps, muted_curves, path_sampling, rig_io,
                rotation_channels, whole_frames)
-from .runtime_bridge import GapRequest, InputError, load_inbetweener, runtime_module, skeleton
-
-retarget = runtime_module("retarget")
-rigs = runtime_module("rigs")
-path_fit = runtime_module("path")
+from .runtime_bridge import GapRequest, InputError, load_inbetweener, path_fit, retarget, rigs, skeleton
 
 FOLLOW_POSITION = 0.01   # Blender units
 FOLLOW_ANGLE_DEG = 1.0

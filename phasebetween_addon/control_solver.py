@@ -19,9 +19,9 @@ import bpy
 import numpy as np
 from mathutils import Matrix
 
-from .runtime_bridge import runtime_module
+from .runtime_bridge import retarget
 
-orthonormal = runtime_module("retarget").orthonormal
+orthonormal = retarget.orthonormal
 
 MAX_SWEEPS = 8
 POSITION_EPS = 1e-3

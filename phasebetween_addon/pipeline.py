@@ -14,9 +14,7 @@ import numpy as np
 
 from . import (armature_io, control_rig, control_rig_fill, fcurve_io, gaps, muted_curves, path_sampling, rig_io,
                rotation_channels, safety_checks, sparse_keys, whole_frames)
-from .runtime_bridge import DEFAULT_THREADS, GapRequest, InputError, load_inbetweener, runtime_module, skeleton
-
-path_fit = runtime_module("path")
+from .runtime_bridge import DEFAULT_THREADS, GapRequest, InputError, load_inbetweener, path_fit, skeleton
 
 HISTORY_S = 1.0
 """Motion before the start key handed to the model where the action has it (seconds)."""

@@ -8,9 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .runtime_bridge import runtime_module
-
-rigs = runtime_module("rigs")
+from .runtime_bridge import rigs
 
 
 def read_rig_geometry(obj) -> "rigs.RigGeometry":

@@ -22,11 +22,9 @@ import numpy as np
 from mathutils import Matrix
 
 from .rig_geometry import read_rig_geometry
-from .runtime_bridge import InputError, runtime_module
+from .runtime_bridge import InputError, retarget, rigs, skeleton
 
-retarget = runtime_module("retarget")
-rigs = runtime_module("rigs")
-SKELETON = runtime_module("skeleton").SKELETON
+SKELETON = skeleton.SKELETON
 
 CURVE_SAMPLES_PER_SEGMENT = 64
 

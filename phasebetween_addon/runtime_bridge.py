@@ -1,45 +1,30 @@
-"""The only place the add-on imports ``model_runtime``, and the cached in-betweener.
+"""The add-on's one import of the runtime, and the cached in-betweener.
 
-In the built extension the runtime is vendored as the subpackage
-``<extension>.model_runtime`` (extensions must use relative imports); in the
-repository it is the top-level ``model_runtime`` package beside
-``phasebetween_addon``. Both resolve to the same module objects below.
+Every add-on module takes the runtime's modules from here (``from .runtime_bridge import quat``). In the
+built extension the runtime is vendored beside the add-on's modules as ``<extension>/model_runtime``
+(tools/build_addon.py) and imported relatively, as extensions must; in the repository it is the top-level
+package ``model_runtime``. Either way the same module objects serve the whole process.
 
 onnxruntime is imported by the runtime on first use (``Inbetweener.load``), so
 enabling the add-on stays fast and a broken wheel becomes a clear error.
 """
 from __future__ import annotations
 
-import importlib
-import importlib.util
 import os
 
-
-def _import_runtime():
-    vendored = f"{__package__}.model_runtime" if __package__ else None
-    if vendored and importlib.util.find_spec(vendored) is not None:
-        return importlib.import_module(vendored), vendored
-    return importlib.import_module("model_runtime"), "model_runtime"
-
-
-model_runtime, RUNTIME_PACKAGE = _import_runtime()
-
-
-def runtime_module(name: str):
-    """A submodule of the runtime (``"quat"``, ``"skeleton"``, ``"errors"``, ...)."""
-    return importlib.import_module(f"{RUNTIME_PACKAGE}.{name}")
-
-
-quat = runtime_module("quat")
-skeleton = runtime_module("skeleton")
-styles = runtime_module("styles")
-errors = runtime_module("errors")
-runtime_types = runtime_module("types")
+try:  # the built extension
+    from .model_runtime import errors, inbetween, quat, resample, retarget, rigs, session, skeleton, styles
+    from .model_runtime import path as path_fit, types as runtime_types
+except ModuleNotFoundError as exc:  # the repository: only the vendored runtime may be missing
+    if exc.name != f"{__package__}.model_runtime":
+        raise
+    from model_runtime import errors, inbetween, quat, resample, retarget, rigs, session, skeleton, styles
+    from model_runtime import path as path_fit, types as runtime_types
 
 PhaseBetweenError = errors.PhaseBetweenError
 InputError = errors.InputError
 GapRequest = runtime_types.GapRequest
-DEFAULT_THREADS: int = runtime_module("session").DEFAULT_THREADS
+DEFAULT_THREADS: int = session.DEFAULT_THREADS
 
 
 _cache: dict = {"key": None, "model": None, "error": None}
@@ -47,7 +32,7 @@ _cache: dict = {"key": None, "model": None, "error": None}
 
 def _model_key(path: str | None, threads: int):
     """What identifies a loaded model: the file (the shipped one for None), its version, the thread count."""
-    resolved = os.path.abspath(path) if path else str(runtime_module("session").default_model_path())
+    resolved = os.path.abspath(path) if path else str(session.default_model_path())
     try:
         stat = os.stat(resolved) if resolved else None
     except OSError:
@@ -63,7 +48,6 @@ def load_inbetweener(path: str | None = None, threads: int = DEFAULT_THREADS):
     key = _model_key(path, threads)
     if _cache["key"] == key and _cache["model"] is not None:
         return _cache["model"]
-    inbetween = runtime_module("inbetween")
     try:
         model = inbetween.Inbetweener.load(path, threads=threads)
     except PhaseBetweenError as exc:

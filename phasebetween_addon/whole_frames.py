@@ -12,9 +12,7 @@ import math
 import numpy as np
 
 from .gap_rules import FRAME_EPS
-from .runtime_bridge import quat, runtime_module, runtime_types
-
-_resample = runtime_module("resample").resample
+from .runtime_bridge import quat, resample, runtime_types
 
 
 def inside(start: float, end: float) -> np.ndarray:
@@ -43,6 +41,6 @@ def on_whole_frames(results, requests, gap_list, fps: float) -> list:
                                 np.asarray(req.target_hips_pos, np.float64)[None]])
         src_c = np.concatenate([res.contacts[:1], res.contacts, res.contacts[-1:]]) if len(res.contacts) else \
             np.zeros((len(src_t), res.contacts.shape[-1]))
-        q, p, c = _resample(src_t, src_q, src_p, src_c, t_out)
+        q, p, c = resample.resample(src_t, src_q, src_p, src_c, t_out)
         out.append(runtime_types.GapResult(local_rot=quat.normalize(q), hips_pos=p, contacts=c, times_s=t_out))
     return out

@@ -79,7 +79,7 @@ def quality_model(addon, tiny_model) -> str:
     if choice == "tiny":
         path = Path(tiny_model)
     else:
-        path = Path(choice) if choice else Path(runtime_bridge.runtime_module("session").default_model_path())
+        path = Path(choice) if choice else Path(runtime_bridge.session.default_model_path())
     if not path.is_file():
         pytest.fail(f"needs_model: the trained model is missing at {path}. Train and export it (training/), "
                     f"or set {MODEL_ENV}=tiny (or a model path) to only check that this test runs.", pytrace=False)

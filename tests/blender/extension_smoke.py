@@ -41,6 +41,7 @@ def main(zip_path: str, bvh: str) -> int:
     print("result:", result, "hips keys:", len(fc.keyframe_points))
     bridge = sys.modules[module + ".runtime_bridge"]
     print("session threads:", bridge._cache["model"].session._sess.get_session_options().intra_op_num_threads)
+    print("runtime module:", bridge.retarget.__name__, "top-level model_runtime loaded:", "model_runtime" in sys.modules)
     bpy.ops.preferences.addon_disable(module=module)
     return 0 if result == {"FINISHED"} and len(fc.keyframe_points) == 41 else 1
 

@@ -89,7 +89,7 @@ def test_bit_flipped_model(rig, tmp_path, keep_hash, message):
     from phasebetween_addon import runtime_bridge
     from tests.model_damage import bit_flipped_copy
 
-    shipped = runtime_bridge.runtime_module("session").default_model_path()
+    shipped = runtime_bridge.session.default_model_path()
     bad = bit_flipped_copy(shipped, tmp_path / "flipped.onnx", n_bytes=4000, keep_hash=keep_hash)
     runtime_bridge.forget_model()
     refuses(rig, message, model_path=str(bad))
