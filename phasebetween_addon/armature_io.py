@@ -142,24 +142,6 @@ def armature_pose(rig: Rig, channels: Channels) -> np.ndarray:
     return retarget.pose_from_basis(rig.rest_data, basis_matrices(rig, channels))
 
 
-RIG_FEET = "stance"
-"""A rig's rest feet are read as planted flat (model_runtime.retarget.STANCE_PITCH_DEG)."""
-
-
-def retargeter_for(obj, rig: Rig):
-    """The runtime's Retargeter: the rig map stored on the armature, else auto-detected (not stored).
-
-    Raises InputError (required joints unmapped, ...) with a message naming the joints.
-    """
-    rig_map = rig_io.load_rig_map(obj) or rig_io.detect_rig_map(obj)
-    if rig_map.missing_required:
-        raise rig_io.InputError(
-            f"Armature '{obj.name}': no bone is mapped to {', '.join(rig_map.missing_required)} "
-            f"(rig preset '{rig_map.preset}'). Pick the bones in the PhaseBetween panel (Rig) and try again."
-        )
-    return retarget.Retargeter(rig_map, rig.rest_data, feet=RIG_FEET)
-
-
 def read_canonical_poses(fcurves: dict, rig: Rig, retargeter, frames):
     """The action's pose at scene frames (F,) -> canonical local rotations (F, J, 4), Hips positions (F, 3) m."""
     return retargeter.to_canonical(armature_pose(rig, evaluate_channels(fcurves, rig, frames)))

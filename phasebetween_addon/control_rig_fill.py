@@ -210,7 +210,7 @@ def inbetween(obj, scene, settings, channelbag, progress=None, depsgraph=None):
     rig_map = control_rig.deform_map(obj)
     rest = joint_rest(obj, rig_map)
     names = rest.bone_names
-    retargeter = retarget.Retargeter(rigs.RigMap(rig_map.preset, rig_map.bones), rest, feet=armature_io.RIG_FEET)
+    retargeter = rig_io.retargeter(rigs.RigMap(rig_map.preset, rig_map.bones), rest)
     fcurves, muted = muted_curves.split(armature_io.fcurve_table(channelbag))
     candidates = [c for c in control_rig.all_controls() if c.name in obj.pose.bones]
     control_curves = muted_curves.unmuted(gaps.bone_fcurves(channelbag, sorted({c.name for c in candidates})))

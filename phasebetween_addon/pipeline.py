@@ -205,7 +205,7 @@ def inbetween(obj, scene, settings: InbetweenSettings, progress: Callable[[int, 
     if control_rig.uses_control_path(obj, rig_io.load_rig_map(obj) or rig_io.detect_rig_map(obj)):
         return control_rig_fill.inbetween(obj, scene, settings, channelbag, progress, depsgraph)
     rig = armature_io.describe_rig(obj)
-    retargeter = armature_io.retargeter_for(obj, rig)
+    retargeter = rig_io.make_retargeter(obj, rig.rest_data)
     mapped = [rig.names[b] for b in retargeter.mapped_bones]
     bone_curves = muted_curves.unmuted(gaps.bone_fcurves(channelbag, mapped))  # unmapped bones never split a gap
     gap_list = gaps.find_gaps(bone_curves, scene.frame_current + scene.frame_subframe, settings.frame_range)

@@ -8,7 +8,8 @@
     rig_map_for_preset(obj, preset) -> rigs.RigMap                 # "AUTO" = detect, else a named preset
     rig_map_issues(obj) -> (missing_required, absent_bones)         # what the Rig panel flags in red
     ensure_rig_map(obj) -> rigs.RigMap                             # stored map, or auto-detect + store
-    make_retargeter(obj, bone_names=None) -> retarget.Retargeter   # ensure_rig_map + read_rig_rest
+    make_retargeter(obj, rest=None) -> retarget.Retargeter         # stored or detected map, the rig's rest
+    retargeter(rig_map, rest) -> retarget.Retargeter               # how the add-on makes every Retargeter
     curve_world_points(curve_obj, depsgraph=None) -> (P, 3)        # world space, Blender units, Z up
 
 The rig map lives on the Armature data block (``Armature.phasebetween_rig``: a preset name and one
@@ -213,14 +214,31 @@ def ensure_rig_map(obj) -> "rigs.RigMap":
     return found
 
 
-def make_retargeter(obj, bone_names=None) -> "retarget.Retargeter":
-    """A Retargeter for the armature (stored/auto-detected map, current rest and object transform)."""
-    rig_map = ensure_rig_map(obj)
+RIG_FEET = "stance"
+"""A rig's rest feet are read as planted flat (model_runtime.retarget.STANCE_PITCH_DEG)."""
+
+
+def retargeter(rig_map: "rigs.RigMap", rest: "retarget.RigRest", feet: str = RIG_FEET) -> "retarget.Retargeter":
+    """The runtime's Retargeter as every fill uses it: the rig's rest feet read as planted (RIG_FEET).
+
+    ``feet="aligned"`` is the runtime's other mode, which no fill uses (tests compare the two).
+    """
+    return retarget.Retargeter(rig_map, rest, feet=feet)
+
+
+def make_retargeter(obj, rest: "retarget.RigRest | None" = None, feet: str = RIG_FEET) -> "retarget.Retargeter":
+    """The armature's Retargeter: the rig map stored on it, else auto-detected (not stored); ``rest`` default
+    ``read_rig_rest(obj)``.
+
+    Raises InputError (required joints unmapped, ...) with a message naming the joints.
+    """
+    rig_map = load_rig_map(obj) or detect_rig_map(obj)
     if rig_map.missing_required:
         raise InputError(
-            f"Armature '{obj.name}': no bone found for {', '.join(rig_map.missing_required)} "
-            f"(preset '{rig_map.preset}'). Pick the bones in the PhaseBetween panel (Rig).")
-    return retarget.Retargeter(rig_map, read_rig_rest(obj, bone_names))
+            f"Armature '{obj.name}': no bone is mapped to {', '.join(rig_map.missing_required)} "
+            f"(rig preset '{rig_map.preset}'). Pick the bones in the PhaseBetween panel (Rig) and try again."
+        )
+    return retargeter(rig_map, read_rig_rest(obj) if rest is None else rest, feet)
 
 
 # ------------------------------------------------------------------ curves

@@ -106,4 +106,4 @@ def blender_canonical(ob, frames):
 
     rig = armature_io.describe_rig(ob)
     pose = rig_io.read_pose_matrices(ob, list(frames), rig.names)
-    return armature_io.retargeter_for(ob, rig).to_canonical(pose)
+    return rig_io.make_retargeter(ob, rig.rest_data).to_canonical(pose)

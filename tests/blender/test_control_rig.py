@@ -104,12 +104,11 @@ def test_auto_rig_pro_deform_bones_are_refused_naming_the_rig(addon, tiny_model)
 
 def _targets(ob, result, fps):
     """The runtime's generated frames as the deform bones' armature-space matrices (F, D, 4, 4)."""
-    from phasebetween_addon import armature_io, control_rig, control_rig_fill
-    from model_runtime import retarget
+    from phasebetween_addon import control_rig, control_rig_fill, rig_io
 
     rig_map = control_rig.deform_map(ob)
     rest = control_rig_fill.joint_rest(ob, rig_map)
-    retargeter = retarget.Retargeter(rig_map, rest, feet=armature_io.RIG_FEET)
+    retargeter = rig_io.retargeter(rig_map, rest)
     frames = rr.KEY_A + np.asarray(result.times_s) * fps
     return frames, rest.bone_names, retargeter.from_canonical(result.local_rot, result.hips_pos)
 

@@ -69,11 +69,11 @@ def _rig(kind: str, fmt: str, folder):
 @pytest.mark.parametrize("fmt", ["gltf", "fbx"])
 @pytest.mark.parametrize("kind", ["mixamo", "hips_bone_10cm_up"])
 def test_round_trip_rest_and_planted_feet_on_the_floor(addon, kind, fmt, tmp_path):
-    from phasebetween_addon import armature_io
+    from phasebetween_addon import armature_io, rig_io
 
     ob, _skin, rig_map = _rig(kind, fmt, tmp_path)
     rig = armature_io.describe_rig(ob)
-    rt = armature_io.retargeter_for(ob, rig)
+    rt = rig_io.make_retargeter(ob, rig.rest_data)
     rest = rig.rest_data.rest_matrices
     local, hips = rt.to_canonical(rest[None])
     wp, _ = quat.fk(local, hips, SKELETON.offsets, SKELETON.parents)

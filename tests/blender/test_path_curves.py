@@ -34,9 +34,9 @@ def mixamo(addon):
 
 def floor_z(ob) -> float:
     """World height of the rig's floor: where the retargeter puts the model's floor (canonical y = 0)."""
-    from phasebetween_addon import armature_io
+    from phasebetween_addon import rig_io
 
-    return float(armature_io.retargeter_for(ob, armature_io.describe_rig(ob)).points_from_canonical(np.zeros(3))[2])
+    return float(rig_io.make_retargeter(ob).points_from_canonical(np.zeros(3))[2])
 
 
 def key_roots(ob) -> np.ndarray:
@@ -123,10 +123,9 @@ def _flat(p, z=0.0):
 
 
 def _request_path_world(ob, request) -> np.ndarray:
-    from phasebetween_addon import armature_io
+    from phasebetween_addon import rig_io
 
-    rig = armature_io.describe_rig(ob)
-    return armature_io.retargeter_for(ob, rig).points_from_canonical(request.path)
+    return rig_io.make_retargeter(ob).points_from_canonical(request.path)
 
 
 def _run(ob, model, model_path, curve, tau):

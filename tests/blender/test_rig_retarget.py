@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from model_runtime import bvh, motion, quat
+from model_runtime.retarget import STANCE_PITCH_DEG
 from model_runtime.skeleton import SKELETON, to_blender
 from tests.runtime.rig_fixtures import MIXAMO_TPOSE
 
@@ -109,9 +110,11 @@ def test_renamed_rerolled_copy_moves_like_the_original(imported):
     assert np.linalg.norm(a[:, cols] - to_blender(m.world_pos[list(FRAMES)]), axis=-1).max() < 2e-3
 
 
-def _check_directions(ob, rt, heads, local, hips):
+def _direction_errors(rt, heads, local, hips) -> dict[str, float]:
+    """Per mapped joint with a mapped child: the largest angle (degrees) between the rig's joint -> child
+    direction and the canonical one over the frames."""
     canon, _ = quat.fk(local, hips, SKELETON.offsets, SKELETON.parents)
-    worst, pairs = 0.0, 0
+    out = {}
     for j in range(SKELETON.n_joints):
         c = (SKELETON.children(j) or [-1])[0]
         if c < 0 or rt.bone_of_joint[j] < 0 or rt.bone_of_joint[c] < 0:
@@ -119,9 +122,34 @@ def _check_directions(ob, rt, heads, local, hips):
         u = to_blender(canon[:, c] - canon[:, j])
         v = heads[:, rt.bone_of_joint[c]] - heads[:, rt.bone_of_joint[j]]
         cos = np.sum(u * v, -1) / np.linalg.norm(u, axis=-1) / np.linalg.norm(v, axis=-1)
-        worst = max(worst, float(np.degrees(np.arccos(np.clip(cos, -1, 1))).max()))
-        pairs += 1
-    return worst, pairs
+        out[SKELETON.names[j]] = float(np.degrees(np.arccos(np.clip(cos, -1, 1))).max())
+    return out
+
+
+def _check_directions(ob, rt, heads, local, hips):
+    errors = _direction_errors(rt, heads, local, hips)
+    return max(errors.values()), len(errors)
+
+
+FEET = ("Foot_L", "Foot_R")
+
+
+def _check_stance_feet(ob, rt, heads, local, hips):
+    """The fill's retargeter (feet="stance"): every direction as the canonical one's except the feet, which are
+    pitched by the canonical planted pitch minus the rig's rest foot pitch (below the plane normal to the rig's
+    rest hips -> head), so planted feet land flat."""
+    errors = _direction_errors(rt, heads, local, hips)
+    assert len(errors) == 16 and max(e for j, e in errors.items() if j not in FEET) < 0.01
+    world = np.array(ob.matrix_world)
+    rest_head = lambda joint: (world @ np.array([*ob.data.bones[rt.rig_map.bones[joint]].head_local, 1.0]))[:3]
+    up = rest_head("Head") - rest_head("Hips")
+    up /= np.linalg.norm(up)
+    for foot in FEET:
+        toes = SKELETON.names[SKELETON.children(SKELETON.index(foot))[0]]
+        d = rest_head(toes) - rest_head(foot)
+        rest_pitch = np.degrees(np.arcsin(-np.dot(d, up) / np.linalg.norm(d)))
+        assert errors[foot] == pytest.approx(STANCE_PITCH_DEG["Foot"] - rest_pitch, abs=0.01)
+        assert errors[foot] > 5.0
 
 
 def _canonical_walk():
@@ -133,12 +161,14 @@ def test_mixamo_tpose_rig_in_blender(registered):
     bones = [("mixamorig:" + n, None if p is None else "mixamorig:" + p, h, t) for n, p, h, t in MIXAMO_TPOSE]
     rolls = np.random.default_rng(1).uniform(-np.pi, np.pi, len(bones))
     ob = new_armature("Mixamo", bones, rolls, location=(2.0, -1.0, 0.0), rotation_z=0.6)
-    rt = rig_io.make_retargeter(ob)
+    rt = rig_io.make_retargeter(ob, feet="aligned")   # the runtime's mode that points every bone as the canonical one
     assert rt.rig_map.preset == "mixamo" and rt.reference_kind == "aligned"
     local, hips = _canonical_walk()
     heads, pose = drive(ob, rt, local, hips)
     worst, pairs = _check_directions(ob, rt, heads, local, hips)
     assert pairs == 16 and worst < 0.01                 # degrees (float32 pose in Blender)
+    fill_rt = rig_io.make_retargeter(ob)              # the fill's
+    _check_stance_feet(ob, fill_rt, drive(ob, fill_rt, local, hips)[0], local, hips)
     hb = rt.bone_of_joint[0]
     assert np.abs(heads[:, hb] - rt.points_from_canonical(hips)).max() < 1e-4
     # Blender's evaluated pose, read back, gives the canonical motion again
@@ -164,12 +194,17 @@ def test_rigify_metarig_in_blender(rigify):
     meta = bpy.context.object
     meta.location = (1.0, 3.0, 0.0)
     bpy.context.view_layer.update()
-    rt = rig_io.make_retargeter(meta)
+    rt = rig_io.make_retargeter(meta, feet="aligned")
     assert rt.rig_map.preset == "rigify_meta" and rt.rig_map.missing_required == []
     local, hips = _canonical_walk()
     heads, _ = drive(meta, rt, local, hips)
     worst, pairs = _check_directions(meta, rt, heads, local, hips)
     assert pairs == 16 and worst < 0.01
+    fill_rt = rig_io.make_retargeter(meta)
+    fill_heads, _ = drive(meta, fill_rt, local, hips)
+    _check_stance_feet(meta, fill_rt, fill_heads, local, hips)
+    foot = fill_heads[:, [fill_rt.bone_of_joint[SKELETON.index(n)] for n in ("Foot_L", "Foot_R")], 2]
+    assert foot.min() > -0.05 and np.all(fill_heads[:, fill_rt.bone_of_joint[SKELETON.index("Head")], 2] > 1.2)
     # feet stay near the ground, the head stays up
     foot = heads[:, [rt.bone_of_joint[SKELETON.index(n)] for n in ("Foot_L", "Foot_R")], 2]
     assert foot.min() > -0.05 and np.all(heads[:, rt.bone_of_joint[SKELETON.index("Head")], 2] > 1.2)
