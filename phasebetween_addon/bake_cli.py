@@ -17,7 +17,7 @@ import sys
 
 import bpy
 
-from . import cli_checks, pipeline
+from . import cli_checks, pipeline, settings
 from .runtime_bridge import DEFAULT_THREADS, PhaseBetweenError
 
 
@@ -55,31 +55,20 @@ def build_parser(prog: str) -> argparse.ArgumentParser:
     p.add_argument("--no-foot-ik", action="store_true", help="turn off the foot IK pass")
     p.add_argument("--sparse", action="store_true",
                    help="few Bezier keys per channel within the tolerances (default: the object's setting)")
-    p.add_argument("--model", help="ONNX model file (default: the shipped model)")
-    p.add_argument("--threads", type=int, default=DEFAULT_THREADS, help=f"onnxruntime threads (default {DEFAULT_THREADS})")
+    p.add_argument("--model", help="ONNX model file (default: the add-on's Model File preference, else the shipped model)")
+    p.add_argument("--threads", type=int,
+                   help=f"onnxruntime threads (default: the add-on's Threads preference, else {DEFAULT_THREADS})")
     p.add_argument("--output", required=True, help="where to save the result (.blend)")
     return p
 
 
 def _settings(obj, args) -> pipeline.InbetweenSettings:
-    props = getattr(obj, "phasebetween", None)  # present when the add-on is registered
-    style = args.style or (props.style if props is not None else "AUTO")
-    strength = args.style_strength if args.style_strength is not None else (
-        float(props.style_strength) if props is not None else 1.0)
-    tau = args.tau if args.tau is not None else (float(props.tau) if props is not None else 0.5)
-    path = args.path or (props.path.name if props is not None and props.path else None)
-    foot_ik = (not args.no_foot_ik) and (bool(props.foot_ik) if props is not None else True)
-    sparse = {}
-    if props is not None:
-        sparse = dict(key_mode=props.key_mode, rotation_tolerance_deg=float(props.rotation_tolerance),
-                      location_tolerance_m=float(props.location_tolerance))
-    if args.sparse:
-        sparse["key_mode"] = "SPARSE"
-    return pipeline.InbetweenSettings(
-        style=style, style_strength=strength, tau=tau, path_object=path, foot_ik=foot_ik, model_path=args.model,
-        threads=args.threads, **sparse,
-        frame_range=args.frames or (float("-inf"), float("inf")),
-    )
+    """The flags given; the object's settings and the add-on preferences for the others (settings.py)."""
+    return settings.inbetween_settings(
+        obj, bpy.context, model_path=args.model, threads=args.threads, style=args.style or None,
+        style_strength=args.style_strength, tau=args.tau, path_object=args.path or None,
+        foot_ik=False if args.no_foot_ik else None, key_mode="SPARSE" if args.sparse else None,
+        frame_range=args.frames or (float("-inf"), float("inf")))
 
 
 def _open(blend: str | None) -> None:

@@ -5,29 +5,13 @@ import traceback
 
 import bpy
 
-from . import pipeline, preferences, preview, rig_io, runtime_bridge, safety_checks
+from . import pipeline, preview, rig_io, runtime_bridge, safety_checks, settings
 from .runtime_bridge import PhaseBetweenError
 
 
 def settings_for(obj, context, model_path: str = "") -> pipeline.InbetweenSettings:
-    """The object's PropertyGroup (+ add-on preferences) -> plain settings."""
-    prefs = preferences.addon_preferences(context)
-    model = model_path or (bpy.path.abspath(prefs.model_path) if prefs and prefs.model_path else "")
-    threads = prefs.threads if prefs else runtime_bridge.DEFAULT_THREADS
-    props = getattr(obj, "phasebetween", None) if obj is not None else None
-    if props is None:
-        return pipeline.InbetweenSettings(model_path=model or None, threads=threads)
-    return pipeline.InbetweenSettings(
-        style=props.style or "AUTO",
-        style_strength=float(props.style_strength),
-        tau=float(props.tau),
-        path_object=props.path.name if props.path else None,
-        foot_ik=bool(props.foot_ik),
-        key_mode=props.key_mode, rotation_tolerance_deg=float(props.rotation_tolerance),
-        location_tolerance_m=float(props.location_tolerance),
-        model_path=model or None,
-        threads=threads,
-    )
+    """The object's settings and the add-on preferences; ``model_path`` (the operator's) overrides the preference."""
+    return settings.inbetween_settings(obj, context, model_path=model_path or None)
 
 
 class Progress:

@@ -6,6 +6,7 @@ Prints one line per check; exits 0 only if all passed.
 """
 import importlib.util
 import os
+import shutil
 import sys
 
 import bpy
@@ -42,8 +43,16 @@ def main(zip_path: str, bvh: str) -> int:
     bridge = sys.modules[module + ".runtime_bridge"]
     print("session threads:", bridge._cache["model"].session._sess.get_session_options().intra_op_num_threads)
     print("runtime module:", bridge.retarget.__name__, "top-level model_runtime loaded:", "model_runtime" in sys.modules)
+    # the bake command (what `blender -c phasebetween` runs) uses the preferences too: a model file and threads
+    pref_model = os.path.abspath("preferred.onnx")
+    shutil.copyfile(bridge._cache["key"][0], pref_model)
+    prefs.model_path, prefs.threads = pref_model, 3
+    bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath("shot.blend"))
+    baked = sys.modules[module + ".bake_cli"].command(["shot.blend", "--object", ob.name, "--output", "baked.blend"])
+    print("bake command:", baked, "model:", bridge._cache["key"][0] == pref_model,
+          "threads:", bridge._cache["model"].session._sess.get_session_options().intra_op_num_threads)
     bpy.ops.preferences.addon_disable(module=module)
-    return 0 if result == {"FINISHED"} and len(fc.keyframe_points) == 41 else 1
+    return 0 if result == {"FINISHED"} and len(fc.keyframe_points) == 41 and baked == 0 else 1
 
 
 if __name__ == "__main__":

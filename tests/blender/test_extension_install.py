@@ -42,6 +42,7 @@ def test_install_enable_and_inbetween_in_a_fresh_session(linux_zip, tmp_path):
     assert "result: {'FINISHED'} hips keys: 41" in out
     assert "threads default: 1" in out                  # one onnxruntime thread unless the user asks for more
     assert "session threads: 2" in out                  # ... and the preference reaches the session
+    assert "bake command: 0 model: True threads: 3" in out   # the bake command honours both preferences
     # the add-on's static imports take the runtime vendored inside the extension, never a top-level one
     assert "runtime module: bl_ext.user_default.phasebetween.model_runtime.retarget " \
            "top-level model_runtime loaded: False" in out
