@@ -21,6 +21,10 @@ except ModuleNotFoundError as exc:  # the repository: only the vendored runtime 
     from model_runtime import errors, inbetween, quat, resample, retarget, rigs, session, skeleton, styles
     from model_runtime import path as path_fit, types as runtime_types
 
+__all__ = ["errors", "inbetween", "path_fit", "quat", "resample", "retarget", "rigs", "runtime_types", "session",
+           "skeleton", "styles", "PhaseBetweenError", "InputError", "GapRequest", "DEFAULT_THREADS", "load_inbetweener",
+           "loaded_inbetweener", "forget_model", "model_status"]
+
 PhaseBetweenError = errors.PhaseBetweenError
 InputError = errors.InputError
 GapRequest = runtime_types.GapRequest
