@@ -14,6 +14,14 @@ def settings_for(obj, context, model_path: str = "") -> pipeline.InbetweenSettin
     return settings.inbetween_settings(obj, context, model_path=model_path or None)
 
 
+def _poll(cls, message: str | None) -> bool:
+    """An operator's poll: True, or False with the reason shown on the greyed-out button or menu entry."""
+    if message is None:
+        return True
+    cls.poll_message_set(message)
+    return False
+
+
 class Progress:
     """Progress bar + status text for the runtime's callback; does nothing harmful headless."""
 
@@ -57,6 +65,10 @@ class PHASEBETWEEN_OT_inbetween(bpy.types.Operator):
         name="Preview", description="Show the motion on a copy of the action, to Accept or Reject it afterwards",
         default=False, options={"SKIP_SAVE"},
     )
+
+    @classmethod
+    def poll(cls, context):
+        return _poll(cls, pipeline.unavailable_message(context.active_object))
 
     def execute(self, context):
         obj = context.active_object
@@ -121,6 +133,10 @@ class PHASEBETWEEN_OT_detect_rig(bpy.types.Operator):
         name="Preset", description="Rig family whose bone names to look for (Auto-detect: the best match)",
         items=rig_io.preset_items(), default=rig_io.AUTO_PRESET, options={"SKIP_SAVE"},
     )
+
+    @classmethod
+    def poll(cls, context):
+        return _poll(cls, pipeline.not_an_armature_message(context.active_object))
 
     def execute(self, context):
         obj = context.active_object

@@ -59,9 +59,24 @@ def scene_fps(scene) -> float:
     return scene.render.fps / scene.render.fps_base
 
 
+def not_an_armature_message(obj) -> str | None:
+    """Why ``obj`` cannot be in-betweened as an armature, or None when it is one."""
+    if obj is not None and obj.type == "ARMATURE":
+        return None
+    return "Select an armature: the active object is " + ("nothing." if obj is None else f"'{obj.name}' ({obj.type.lower()}).")
+
+
+def unavailable_message(obj) -> str | None:
+    """The cheap checks of an operator's poll: an armature with keys to fill, else why not."""
+    not_armature = not_an_armature_message(obj)
+    if not_armature is not None:
+        return not_armature
+    return safety_checks.missing_action_message(obj) if gaps.channelbag_of(obj) is None else None
+
+
 def _check_armature(obj):
-    if obj is None or obj.type != "ARMATURE":
-        raise InputError("Select an armature: the active object is " + ("nothing." if obj is None else f"'{obj.name}' ({obj.type.lower()})."))
+    if (message := not_an_armature_message(obj)) is not None:
+        raise InputError(message)
     safety_checks.refuse_uneditable(obj)
     channelbag = gaps.channelbag_of(obj)
     if channelbag is None:
