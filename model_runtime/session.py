@@ -37,6 +37,15 @@ def default_model_path() -> pathlib.Path:
 DEFAULT_MODEL_PATH = default_model_path()
 
 
+def require_model_file(path: str | os.PathLike | None = None) -> pathlib.Path:
+    """The model file's path (None = the shipped model), or ModelError when there is no such file."""
+    path = pathlib.Path(default_model_path() if path is None else path)
+    if not path.is_file():
+        raise ModelError(f"model file not found: {path}. Reinstall the extension (it ships the model) "
+                         "or choose an existing .onnx model file.")
+    return path
+
+
 def import_onnxruntime():
     """Import onnxruntime or raise RuntimeUnavailableError saying how to get it."""
     try:
@@ -72,11 +81,7 @@ class ModelSession:
     """
 
     def __init__(self, path: str | os.PathLike | None = None, threads: int = DEFAULT_THREADS):
-        path = pathlib.Path(default_model_path() if path is None else path)
-        self.path = path
-        if not path.is_file():
-            raise ModelError(f"model file not found: {path}. Reinstall the extension (it ships the model) "
-                             "or choose an existing .onnx model file.")
+        self.path = path = require_model_file(path)
         ort = import_onnxruntime()
         so = session_options(ort, threads)
         try:

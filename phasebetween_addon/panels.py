@@ -1,16 +1,73 @@
-"""PHASEBETWEEN_PT_*: the 3D View sidebar tab and the Key menu entries; drawing only."""
+"""PHASEBETWEEN_PT_*: the 3D View sidebar tab and the Key menu entries; drawing only.
+
+Drawing never loads the model or detects a rig: it shows what is known and asks for the rest to be done
+right after the redraw (:func:`soon`), which then redraws the sidebar.
+"""
 from __future__ import annotations
 
 import bpy
 
 from . import operators, preview, rig_io, runtime_bridge
 
+_pending: dict = {}
+"""What drawing asked for: key -> the one-shot timer function doing it."""
+
+
+def soon(key, work) -> None:
+    """Run ``work()`` once, outside drawing (a one-shot timer), then redraw the sidebar."""
+    if key in _pending:
+        return
+
+    def run():
+        _pending.pop(key, None)
+        work()
+        for window in bpy.context.window_manager.windows:
+            for area in window.screen.areas:
+                if area.type == "VIEW_3D":
+                    area.tag_redraw()
+        return None
+
+    _pending[key] = run
+    bpy.app.timers.register(run, first_interval=0.0)
+
+
+def run_pending() -> int:
+    """Do now what drawing asked for (Blender's event loop runs it; headless nothing does); returns how many."""
+    done = 0
+    for run in list(_pending.values()):
+        if bpy.app.timers.is_registered(run):
+            bpy.app.timers.unregister(run)
+        run()
+        done += 1
+    return done
+
+
+def cancel_pending() -> None:
+    for run in list(_pending.values()):
+        if bpy.app.timers.is_registered(run):
+            bpy.app.timers.unregister(run)
+    _pending.clear()
+
+
+def _load(path, threads) -> None:
+    runtime_bridge.model_status(path, threads, load=True)
+
+
+def _detect(name: str) -> None:
+    obj = bpy.data.objects.get(name)
+    if obj is not None and obj.type == "ARMATURE":
+        rig_io.detect_rig_map(obj)
+
 
 def _draw_model(layout, context) -> None:
     settings = operators.settings_for(context.active_object, context)
     model, error = runtime_bridge.model_status(settings.model_path, settings.threads)
     box = layout.box()
-    if model is None:
+    if model is None and error is None:
+        box.label(text="Loading the model...", icon="TIME")
+        path, threads = settings.model_path, settings.threads
+        soon(("model", path, threads), lambda: _load(path, threads))
+    elif model is None:
         box.label(text="Model unavailable", icon="ERROR")
         for line in _wrap(error or "", 40):
             box.label(text=line)
@@ -96,7 +153,12 @@ class PHASEBETWEEN_PT_rig(bpy.types.Panel):
         row.operator("phasebetween.detect_rig", icon="VIEWZOOM")
         row.operator_menu_enum("phasebetween.detect_rig", "preset", text="", icon="DOWNARROW_HLT")
         if not store.preset:
-            detected = rig_io.detect_rig_map(obj)
+            detected = rig_io.cached_detection(obj)
+            if detected is None:
+                layout.label(text="Detecting the rig...", icon="TIME")
+                name = obj.name   # a plain name: the object may be gone when the timer runs
+                soon(("rig", name), lambda: _detect(name))
+                return
             layout.label(text=f"Auto-detected: {detected.preset} (not stored yet)", icon="INFO")
             layout.label(text=detected.summary())
             _draw_missing(layout, detected.missing_required, [])

@@ -38,6 +38,7 @@ def register() -> None:
 
 def unregister() -> None:
     global _cli_handle
+    panels.cancel_pending()
     if _cli_handle is not None:
         bpy.utils.unregister_cli_command(_cli_handle)
         _cli_handle = None

@@ -167,9 +167,38 @@ def store_rig_map(obj, rig_map: "rigs.RigMap") -> None:
     store.summary = rig_map.summary()
 
 
+_detected: dict = {}
+"""Object pointer -> (fingerprint, RigMap) of its last detection: what the Rig panel shows before a map is stored."""
+
+
+def _fingerprint(obj) -> tuple:
+    """What detection reads: the bone names and hierarchy, their rest heads and tails, the object's matrix."""
+    bones = _armature(obj).bones
+    heads, tails = np.empty(3 * len(bones), np.float32), np.empty(3 * len(bones), np.float32)
+    bones.foreach_get("head_local", heads)
+    bones.foreach_get("tail_local", tails)
+    names = tuple((b.name, b.parent.name if b.parent else "") for b in bones)
+    return names, heads.tobytes(), tails.tobytes(), np.array(obj.matrix_world, np.float64).tobytes()
+
+
 def detect_rig_map(obj) -> "rigs.RigMap":
-    """The best name preset; by structure (hierarchy and rest pose) where no preset maps every required joint."""
-    return rigs.detect([b.name for b in _armature(obj).bones], read_rig_geometry(obj))
+    """The best name preset; by structure (hierarchy and rest pose) where no preset maps every required joint.
+
+    Remembered while the armature is unchanged (:func:`cached_detection`).
+    """
+    key = _fingerprint(obj)
+    found = _detected.get(obj.as_pointer())
+    if found is not None and found[0] == key:
+        return found[1]
+    rig_map = rigs.detect([b.name for b in _armature(obj).bones], read_rig_geometry(obj))
+    _detected[obj.as_pointer()] = (key, rig_map)
+    return rig_map
+
+
+def cached_detection(obj) -> "rigs.RigMap | None":
+    """The last detection of this armature while it is unchanged, else None; never detects (safe while drawing)."""
+    found = _detected.get(obj.as_pointer())
+    return found[1] if found is not None and found[0] == _fingerprint(obj) else None
 
 
 AUTO_PRESET = "AUTO"

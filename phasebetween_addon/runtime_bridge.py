@@ -71,11 +71,21 @@ def forget_model() -> None:
     _cache.update(key=None, model=None, error=None)
 
 
-def model_status(path: str | None = None, threads: int = DEFAULT_THREADS):
-    """(model, None) or (None, error message); loads at most once per file version (for the panel)."""
+def model_status(path: str | None = None, threads: int = DEFAULT_THREADS, load: bool = False):
+    """(model, None), (None, error message), or (None, None) while this file version was not loaded yet.
+
+    Never loads unless ``load`` (safe to call while drawing: a missing file is reported without loading);
+    with ``load`` it loads at most once per file version.
+    """
     key = _model_key(path, threads)
     if _cache["key"] == key:
         return _cache["model"], _cache["error"]
+    if not load:
+        try:
+            session.require_model_file(path)
+        except PhaseBetweenError as exc:
+            return None, str(exc)
+        return None, None
     try:
         return load_inbetweener(path, threads), None
     except PhaseBetweenError as exc:

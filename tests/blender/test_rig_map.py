@@ -43,9 +43,16 @@ class Layout:
 
 
 def draw_rig_panel(obj):
+    """What the Rig panel shows: drawn, and drawn again once the detection it asked for is done (Blender does
+    that right after the redraw; drawing itself never detects)."""
+    from phasebetween_addon import panels
+
     log = []
     with bpy.context.temp_override(active_object=obj, object=obj):
         bpy.types.PHASEBETWEEN_PT_rig.draw(types.SimpleNamespace(layout=Layout(log)), bpy.context)
+        if panels.run_pending():
+            log.clear()
+            bpy.types.PHASEBETWEEN_PT_rig.draw(types.SimpleNamespace(layout=Layout(log)), bpy.context)
     return log
 
 

@@ -185,7 +185,14 @@ def test_reload_model_operator(addon, tiny_model, tmp_path, monkeypatch):
 
 
 def test_rig_panel_detects_stores_and_uses_an_edited_map(rig, model, tiny_model):
+    from phasebetween_addon import panels, rig_io
+
+    panels.cancel_pending()
+    rig_io._detected.clear()    # an identical armature detected earlier at the same address would count as this one
     log = []
+    bpy.types.PHASEBETWEEN_PT_rig.draw(types.SimpleNamespace(layout=Recorder(log)), bpy.context)
+    assert panels.run_pending() == 1   # the detection the panel asked for, outside drawing
+    log.clear()
     bpy.types.PHASEBETWEEN_PT_rig.draw(types.SimpleNamespace(layout=Recorder(log)), bpy.context)
     assert any("Auto-detected: canonical" in kw.get("text", "") for n, a, kw in log if n == "label")
     assert bpy.ops.phasebetween.detect_rig() == {"FINISHED"}
@@ -197,3 +204,31 @@ def test_rig_panel_detects_stores_and_uses_an_edited_map(rig, model, tiny_model)
     next(j for j in store.joints if j.joint == "Hand_L").bone = ""  # the user clears a required joint
     with pytest.raises(RuntimeError, match="no bone is mapped to Hand_L"):
         h.run_inbetween(rig, model_path=tiny_model)
+
+
+def test_drawing_neither_loads_the_model_nor_detects_the_rig(rig, tiny_model, monkeypatch):
+    """The panels show what is known and ask for the model and the rig detection, done right after the redraw."""
+    from phasebetween_addon import operators, panels, rig_io, runtime_bridge
+
+    runtime_bridge.forget_model()
+    panels.cancel_pending()
+    rig_io._detected.clear()
+    original = operators.settings_for
+    monkeypatch.setattr(operators, "settings_for", lambda obj, ctx, model_path="": original(obj, ctx, tiny_model))
+    labels = lambda log: [kw.get("text", "") for n, a, kw in log if n == "label"]
+    log = []
+    for _ in range(3):                                  # redraws ask once
+        bpy.types.PHASEBETWEEN_PT_main.draw(types.SimpleNamespace(layout=Recorder(log)), bpy.context)
+        bpy.types.PHASEBETWEEN_PT_rig.draw(types.SimpleNamespace(layout=Recorder(log)), bpy.context)
+    assert runtime_bridge.loaded_inbetweener() is None and runtime_bridge._cache["key"] is None
+    assert rig_io.cached_detection(rig) is None
+    assert "Loading the model..." in labels(log) and "Detecting the rig..." in labels(log)
+    assert panels.run_pending() == 2 and panels.run_pending() == 0
+    model = runtime_bridge.loaded_inbetweener()
+    assert model is not None and rig_io.cached_detection(rig).preset == "canonical"
+    log.clear()
+    bpy.types.PHASEBETWEEN_PT_main.draw(types.SimpleNamespace(layout=Recorder(log)), bpy.context)
+    bpy.types.PHASEBETWEEN_PT_rig.draw(types.SimpleNamespace(layout=Recorder(log)), bpy.context)
+    assert model.info["name"] in labels(log) and "Auto-detected: canonical (not stored yet)" in labels(log)
+    assert panels.run_pending() == 0
+    runtime_bridge.forget_model()
