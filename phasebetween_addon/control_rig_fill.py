@@ -16,7 +16,7 @@ import numpy as np
 
 from . import (armature_io, control_rig, control_solver, fcurve_io, gaps, muted_curves, path_sampling, rig_io,
                rotation_channels, whole_frames)
-from .runtime_bridge import GapRequest, InputError, load_inbetweener, path_fit, retarget, rigs, skeleton
+from .runtime_bridge import GapRequest, InputError, load_inbetweener, retarget, rigs, skeleton
 
 FOLLOW_POSITION = 0.01   # Blender units
 FOLLOW_ANGLE_DEG = 1.0
@@ -119,10 +119,7 @@ def _requests(obj, retargeter, names, gap_list, fps, settings, path_world, first
     local_rot, hips_pos = retargeter.to_canonical(rig_io.read_pose_matrices(obj, key_frames, names))
     paths = [None] * len(gap_list)
     if path_world is not None:
-        hips_world = retargeter.points_from_canonical(hips_pos)
-        cut = path_sampling.gap_paths(path_world, hips_world[0::2], hips_world[1::2], 64)
-        paths = [path_fit.fit_path(retargeter.points_to_canonical(p), hips_pos[2 * g], hips_pos[2 * g + 1], 64)
-                 for g, p in enumerate(cut)]
+        paths = path_sampling.canonical_gap_paths(path_world, retargeter, hips_pos, 64)
     out = []
     for g, (a, b) in enumerate(gap_list):
         history = _history_frames(a, fps, first_key, gap_list)
@@ -178,17 +175,6 @@ def _skipped_warnings(per_curve, muted, settings) -> tuple[str, ...]:
     return tuple(out)
 
 
-def _path_world(settings, depsgraph):
-    if not settings.path_object:
-        return None
-    import bpy
-
-    curve = bpy.data.objects.get(settings.path_object)
-    if curve is None:
-        raise InputError(f"Path object '{settings.path_object}' does not exist.")
-    return rig_io.curve_world_points(curve, depsgraph) if settings.tau > 0 else None
-
-
 def _follow_warning(obj, names, all_frames, all_targets) -> tuple[str, ...]:
     """A warning when a deform bone's head or direction ended up off the generated pose (their twist about
     their own axis is Rigify's: it spreads forearm and thigh twist over the limb's segments)."""
@@ -223,7 +209,7 @@ def inbetween(obj, scene, settings, channelbag, progress=None, depsgraph=None):
         control_rig.check_controls(obj, controls)
         _check_channels(obj, fcurves, controls)
         per_gap_controls.append(controls)
-    path_world = _path_world(settings, depsgraph)
+    path_world = path_sampling.path_world(settings, depsgraph)
     fps = pipeline.scene_fps(scene)
     model = load_inbetweener(settings.model_path, settings.threads)
     pipeline._check_model_limits(model, gap_list, fps, settings.style)

@@ -14,7 +14,7 @@ import numpy as np
 
 from . import (armature_io, control_rig, control_rig_fill, fcurve_io, gaps, muted_curves, path_sampling, rig_io,
                rotation_channels, safety_checks, sparse_keys, whole_frames)
-from .runtime_bridge import DEFAULT_THREADS, GapRequest, InputError, load_inbetweener, path_fit, skeleton
+from .runtime_bridge import DEFAULT_THREADS, GapRequest, InputError, load_inbetweener, skeleton
 
 HISTORY_S = 1.0
 """Motion before the start key handed to the model where the action has it (seconds)."""
@@ -139,11 +139,7 @@ def _requests(fcurves, rig, retargeter, gap_list, fps, settings, path_world, fir
     local_rot, hips_pos = armature_io.read_canonical_poses(fcurves, rig, retargeter, key_frames)
     paths = [None] * len(gap_list)
     if path_world is not None:
-        hips_world = retargeter.points_from_canonical(hips_pos)
-        cut = path_sampling.gap_paths(path_world, hips_world[0::2], hips_world[1::2], PATH_SAMPLES)
-        # each gap's stretch, on the floor, bent to run from the start key's root to the target key's
-        paths = [path_fit.fit_path(retargeter.points_to_canonical(p), hips_pos[2 * g], hips_pos[2 * g + 1],
-                                   PATH_SAMPLES) for g, p in enumerate(cut)]
+        paths = path_sampling.canonical_gap_paths(path_world, retargeter, hips_pos, PATH_SAMPLES)
     requests = []
     for g, (a, b) in enumerate(gap_list):
         history = _history_frames(a, fps, first_key, gap_list)
@@ -228,15 +224,7 @@ def inbetween(obj, scene, settings: InbetweenSettings, progress: Callable[[int, 
     fcurves, muted = muted_curves.split(armature_io.fcurve_table(channelbag))
     channels = _written_channels(rig, retargeter)
     _check_locked(fcurves, rig, channels)
-    path_world = None
-    if settings.path_object:
-        import bpy  # only for the lookup by name
-
-        curve = bpy.data.objects.get(settings.path_object)
-        if curve is None:
-            raise InputError(f"Path object '{settings.path_object}' does not exist.")
-        if settings.tau > 0:  # at tau 0 the path is ignored (not even sampled)
-            path_world = rig_io.curve_world_points(curve, depsgraph)
+    path_world = path_sampling.path_world(settings, depsgraph)   # at tau 0 the path is ignored (not even sampled)
     fps = scene_fps(scene)
     model = load_inbetweener(settings.model_path, settings.threads)
     _check_model_limits(model, gap_list, fps, settings.style)

@@ -1,4 +1,4 @@
-"""bpy side of retargeting: an armature's rest data, its rig map (stored on the armature), curve paths.
+"""bpy side of retargeting: an armature's rest data, its rig map (stored on the armature), its Retargeter.
 
     read_rig_rest(obj, bone_names=None) -> retarget.RigRest       # rest matrices + object matrix_world
     read_pose_matrices(obj, frames, bone_names=None) -> (F, B, 4, 4)   # evaluated PoseBone.matrix (frame_set)
@@ -10,7 +10,6 @@
     ensure_rig_map(obj) -> rigs.RigMap                             # stored map, or auto-detect + store
     make_retargeter(obj, rest=None) -> retarget.Retargeter         # stored or detected map, the rig's rest
     retargeter(rig_map, rest) -> retarget.Retargeter               # how the add-on makes every Retargeter
-    curve_world_points(curve_obj, depsgraph=None) -> (P, 3)        # world space, Blender units, Z up
 
 The rig map lives on the Armature data block (``Armature.phasebetween_rig``: a preset name and one
 (joint, bone) item per canonical joint), so it is saved in the .blend and shared by objects that share
@@ -26,9 +25,6 @@ from .rig_geometry import read_rig_geometry
 from .runtime_bridge import InputError, retarget, rigs, skeleton
 
 SKELETON = skeleton.SKELETON
-
-CURVE_SAMPLES_PER_SEGMENT = 64
-
 
 # ------------------------------------------------------------------ rest and poses
 def _bones_in_order(obj, bone_names):
@@ -268,53 +264,3 @@ def make_retargeter(obj, rest: "retarget.RigRest | None" = None, feet: str = RIG
             f"(rig preset '{rig_map.preset}'). Pick the bones in the PhaseBetween panel (Rig) and try again."
         )
     return retargeter(rig_map, read_rig_rest(obj) if rest is None else rest, feet)
-
-
-# ------------------------------------------------------------------ curves
-def _bezier(spline, per_segment: int) -> np.ndarray:
-    pts = list(spline.bezier_points)
-    pairs = list(zip(pts[:-1], pts[1:])) + ([(pts[-1], pts[0])] if spline.use_cyclic_u else [])
-    if not pairs:
-        raise InputError("The path curve needs at least two points.")
-    P = np.array([[a.co, a.handle_right, b.handle_left, b.co] for a, b in pairs], np.float64)  # (S, 4, 3)
-    t = np.linspace(0.0, 1.0, per_segment + 1)[:-1, None]
-    u = 1.0 - t
-    seg = u**3 * P[:, None, 0] + 3 * u * u * t * P[:, None, 1] + 3 * u * t * t * P[:, None, 2] + t**3 * P[:, None, 3]
-    return np.concatenate([seg.reshape(-1, 3), P[-1:, 3]])
-
-
-def _evaluated_polyline(obj, depsgraph) -> np.ndarray:
-    ev = obj.evaluated_get(depsgraph or bpy.context.evaluated_depsgraph_get())
-    mesh = ev.to_mesh()
-    try:
-        if len(mesh.polygons):
-            raise InputError(f"Path '{obj.name}' has a bevel or extrusion: turn them off or use a Bezier curve.")
-        co = np.empty(3 * len(mesh.vertices))
-        mesh.vertices.foreach_get("co", co)
-    finally:
-        ev.to_mesh_clear()
-    return co.reshape(-1, 3)
-
-
-def curve_world_points(obj, depsgraph=None, per_segment: int = CURVE_SAMPLES_PER_SEGMENT) -> np.ndarray:
-    """Curve object -> (P, 3) dense points along its first spline, world space (Blender units, Z up).
-
-    Bezier splines are evaluated exactly (cubic segments); poly splines use their points; NURBS
-    splines use the evaluated curve (bevel/extrude must be off).  Feed the result to
-    ``Retargeter.points_to_canonical`` and ``model_runtime.path.fit_path``.
-    """
-    if obj is None or obj.type != "CURVE" or not obj.data.splines:
-        raise InputError(f"Path '{getattr(obj, 'name', obj)}' is not a curve with a spline: pick a Bezier or NURBS curve.")
-    spline = obj.data.splines[0]
-    if spline.type == "BEZIER":
-        local = _bezier(spline, per_segment)
-    elif spline.type == "POLY":
-        local = np.array([p.co[:3] for p in spline.points], np.float64)
-        if spline.use_cyclic_u and len(local):
-            local = np.concatenate([local, local[:1]])
-    else:
-        local = _evaluated_polyline(obj, depsgraph)
-    if len(local) < 2:
-        raise InputError(f"Path '{obj.name}' has fewer than two points.")
-    M = np.array(obj.matrix_world, dtype=np.float64)
-    return local @ M[:3, :3].T + M[:3, 3]

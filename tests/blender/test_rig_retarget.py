@@ -15,7 +15,7 @@ from tests.runtime.rig_fixtures import MIXAMO_TPOSE
 bpy = pytest.importorskip("bpy")
 from mathutils import Vector  # noqa: E402  (only exists with bpy)
 
-from phasebetween_addon import rig_io  # noqa: E402
+from phasebetween_addon import path_sampling, rig_io  # noqa: E402
 from tests.blender.rig_builders import new_armature  # noqa: E402
 
 FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "walk.bvh"
@@ -259,7 +259,7 @@ def test_curve_world_points(registered):
     bpy.context.scene.collection.objects.link(ob)
     ob.location, ob.rotation_euler, ob.scale = (1, 2, 3), (0, 0, np.pi / 2), (2, 2, 2)
     bpy.context.view_layer.update()
-    p = rig_io.curve_world_points(ob)
+    p = path_sampling.curve_world_points(ob)
     assert np.allclose(p[0], (1, 2, 3)) and np.allclose(p[-1], (-5, 2, 3), atol=1e-6)
     assert path_length(p) == pytest.approx(14.17363, abs=1e-3)      # the exact cubic length
     even = resample_path(p, 50)
@@ -274,7 +274,7 @@ def test_curve_world_points(registered):
     bpy.context.scene.collection.objects.link(pob)
     pob.location = (0, 0, 5)
     bpy.context.view_layer.update()
-    assert np.allclose(rig_io.curve_world_points(pob), [(0, 0, 5), (1, 0, 5), (1, 1, 5)])
+    assert np.allclose(path_sampling.curve_world_points(pob), [(0, 0, 5), (1, 0, 5), (1, 1, 5)])
     mesh_ob = bpy.data.objects.new("NotACurve", bpy.data.meshes.new("m"))
     with pytest.raises(rig_io.InputError, match="curve"):
-        rig_io.curve_world_points(mesh_ob)
+        path_sampling.curve_world_points(mesh_ob)
