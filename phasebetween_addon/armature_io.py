@@ -142,11 +142,6 @@ def armature_pose(rig: Rig, channels: Channels) -> np.ndarray:
     return retarget.pose_from_basis(rig.rest_data, basis_matrices(rig, channels))
 
 
-def read_canonical_poses(fcurves: dict, rig: Rig, retargeter, frames):
-    """The action's pose at scene frames (F,) -> canonical local rotations (F, J, 4), Hips positions (F, 3) m."""
-    return retargeter.to_canonical(armature_pose(rig, evaluate_channels(fcurves, rig, frames)))
-
-
 def channels_from_canonical(fcurves: dict, rig: Rig, retargeter, frames, local_rot, hips_pos):
     """Canonical frames -> the mapped bones' new channels at scene frames (F,).
 

@@ -54,8 +54,8 @@ def carried_targets(obj, controls, names, targets):
     return tuple(names) + tuple(owner for owner, _ in extra), np.concatenate([targets, np.stack(more, 1)], 1)
 
 
-def _key_count_check(obj, control_curves) -> None:
-    n = len(gaps.key_frames(control_curves, user_only=True))
+def _key_count_check(obj, keys) -> None:
+    n = len(keys.frames_of(user_only=True))
     if n < 2:
         raise InputError(
             f"Rigify rig '{obj.name}' has {n} keyframe(s) on its body controls (torso, chest, neck, head, foot_ik, "
@@ -199,9 +199,9 @@ def inbetween(obj, scene, settings, channelbag, progress=None, depsgraph=None):
     retargeter = rig_io.retargeter(rigs.RigMap(rig_map.preset, rig_map.bones), rest)
     fcurves, muted = muted_curves.split(armature_io.fcurve_table(channelbag))
     candidates = [c for c in control_rig.all_controls() if c.name in obj.pose.bones]
-    control_curves = muted_curves.unmuted(gaps.bone_fcurves(channelbag, sorted({c.name for c in candidates})))
-    _key_count_check(obj, control_curves)
-    gap_list = gaps.find_gaps(control_curves, scene.frame_current + scene.frame_subframe, settings.frame_range)
+    keys = gaps.read_keys(gaps.curves_of_bones(fcurves.values(), sorted({c.name for c in candidates})))
+    _key_count_check(obj, keys)
+    gap_list = gaps.find_gaps(keys, scene.frame_current + scene.frame_subframe, settings.frame_range)
     per_gap_controls = []
     for a, b in gap_list:
         controls = control_rig.controls_for(control_rig.limb_modes(obj, fcurves, np.arange(a, b + 0.5)))
@@ -213,7 +213,7 @@ def inbetween(obj, scene, settings, channelbag, progress=None, depsgraph=None):
     fps = pipeline.scene_fps(scene)
     model = load_inbetweener(settings.model_path, settings.threads)
     pipeline._check_model_limits(model, gap_list, fps, settings.style)
-    first_key = float(gaps.key_frames(control_curves, user_only=True)[0])
+    first_key = float(keys.frames_of(user_only=True)[0])
     keep = (scene.frame_current, scene.frame_subframe)
     saved = _snapshot(obj, sorted({c.name for c in candidates}))
     per_curve: dict = {}

@@ -8,6 +8,8 @@ they lie inside one and are replaced when it is filled again.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import bpy
 import numpy as np
 
@@ -33,34 +35,45 @@ def channelbag_of(obj):
     return None
 
 
-def bone_fcurves(channelbag, bones=None) -> list:
-    """F-curves of pose bones; only of the named ``bones`` (a collection of bone names) if given."""
-    if bones is None:
-        return [fc for fc in channelbag.fcurves if fc.data_path.startswith("pose.bones[")]
-    prefixes = tuple(bone_data_path(name, "") for name in bones)
-    return [fc for fc in channelbag.fcurves if fc.data_path.startswith(prefixes)]
+def curves_of_bones(fcurves, bones=None) -> list:
+    """The curves (an iterable of FCurves) of pose bones; only of the named ``bones`` if given."""
+    prefixes = "pose.bones[" if bones is None else tuple(bone_data_path(name, "") for name in bones)
+    return [fc for fc in fcurves if fc.data_path.startswith(prefixes)]
 
 
-def key_frames(fcurves, selected_only: bool = False, user_only: bool = False) -> np.ndarray:
-    """Sorted distinct key frames (K,) of the curves; only selected keys, only the user's keys if asked."""
-    found = []
+@dataclasses.dataclass(frozen=True)
+class Keys:
+    """Every key of some F-curves, read once: its frame, whether it is selected, whether the user set it."""
+
+    frames: np.ndarray     # (K,) float64
+    selected: np.ndarray   # (K,) bool
+    user: np.ndarray       # (K,) bool: not GENERATED
+
+    def frames_of(self, selected_only: bool = False, user_only: bool = False) -> np.ndarray:
+        """Sorted distinct key frames; only selected keys, only the user's keys if asked."""
+        keep = np.ones(len(self.frames), bool)
+        if selected_only:
+            keep &= self.selected
+        if user_only:
+            keep &= self.user
+        return unique_frames(self.frames[keep])
+
+
+def read_keys(fcurves) -> Keys:
+    """The keys of the curves: frame, selection and type of each, one ``foreach_get`` per attribute and curve."""
+    frames, selected, user = [np.empty(0)], [np.empty(0, bool)], [np.empty(0, bool)]
     for fc in fcurves:
         n = len(fc.keyframe_points)
         if n == 0:
             continue
-        co = np.empty(2 * n, np.float32)
+        co, sel, kinds = np.empty(2 * n, np.float32), np.empty(n, bool), np.empty(n, np.int32)
         fc.keyframe_points.foreach_get("co", co)
-        keep = np.ones(n, bool)
-        if selected_only:
-            fc.keyframe_points.foreach_get("select_control_point", keep)
-        if user_only:
-            kinds = np.empty(n, np.int32)
-            fc.keyframe_points.foreach_get("type", kinds)
-            keep &= kinds != GENERATED
-        found.append(co[0::2].astype(np.float64)[keep])
-    if not found:
-        return np.empty(0)
-    return unique_frames(np.concatenate(found))
+        fc.keyframe_points.foreach_get("select_control_point", sel)
+        fc.keyframe_points.foreach_get("type", kinds)
+        frames.append(co[0::2].astype(np.float64))
+        selected.append(sel)
+        user.append(kinds != GENERATED)
+    return Keys(np.concatenate(frames), np.concatenate(selected), np.concatenate(user))
 
 
 def unique_frames(frames: np.ndarray) -> np.ndarray:
@@ -71,10 +84,10 @@ def unique_frames(frames: np.ndarray) -> np.ndarray:
     return frames[keep]
 
 
-def find_gaps(fcurves, current_frame: float, frame_range: tuple[float, float] | None = None):
-    """The gaps [(start, end), ...] to fill, in scene frames (see gap_rules.choose_gaps).
+def find_gaps(keys: Keys, current_frame: float, frame_range: tuple[float, float] | None = None):
+    """The gaps [(start, end), ...] to fill, in scene frames (see gap_rules.choose_gaps), from ``read_keys``.
 
     Raises InputError when there is nothing to fill.
     """
-    return gap_rules.choose_gaps(key_frames(fcurves, user_only=True), key_frames(fcurves, selected_only=True),
+    return gap_rules.choose_gaps(keys.frames_of(user_only=True), keys.frames_of(selected_only=True),
                                  current_frame, frame_range)

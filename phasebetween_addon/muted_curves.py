@@ -13,11 +13,6 @@ def is_muted(fc) -> bool:
     return bool(fc.mute or (group is not None and getattr(group, "mute", False)))
 
 
-def unmuted(fcurves) -> list:
-    """The curves that Blender evaluates."""
-    return [fc for fc in fcurves if not is_muted(fc)]
-
-
 def split(table: dict) -> tuple[dict, set]:
     """(data_path, index) -> FCurve table -> (the table without muted curves, the muted curves' keys)."""
     muted = {key for key, fc in table.items() if is_muted(fc)}

@@ -135,17 +135,23 @@ def _history_frames(start, fps, first_key, gap_list):
 
 
 def _requests(fcurves, rig, retargeter, gap_list, fps, settings, path_world, first_key):
+    """The runtime's requests and every bone's channels at the gaps' ends, from one evaluation of the curves
+    (at the keys and the history before each start key)."""
     key_frames = np.array([f for gap in gap_list for f in gap])
-    local_rot, hips_pos = armature_io.read_canonical_poses(fcurves, rig, retargeter, key_frames)
+    histories = [_history_frames(a, fps, first_key, gap_list) for a, _b in gap_list]
+    frames = np.concatenate([key_frames] + [h for h in histories if h is not None])
+    channels = armature_io.evaluate_channels(fcurves, rig, frames)
+    pose = armature_io.armature_pose(rig, channels)
+    local_rot, hips_pos = retargeter.to_canonical(pose[:len(key_frames)])
     paths = [None] * len(gap_list)
     if path_world is not None:
         paths = path_sampling.canonical_gap_paths(path_world, retargeter, hips_pos, PATH_SAMPLES)
-    requests = []
-    for g, (a, b) in enumerate(gap_list):
-        history = _history_frames(a, fps, first_key, gap_list)
+    requests, at = [], len(key_frames)
+    for g, ((a, b), history) in enumerate(zip(gap_list, histories)):
         hist_rot = hist_pos = None
         if history is not None:
-            hist_rot, hist_pos = armature_io.read_canonical_poses(fcurves, rig, retargeter, history)
+            hist_rot, hist_pos = retargeter.to_canonical(pose[at:at + len(history)])   # each history unrolled alone
+            at += len(history)
         requests.append(GapRequest(
             start_local_rot=local_rot[2 * g], start_hips_pos=hips_pos[2 * g],
             target_local_rot=local_rot[2 * g + 1], target_hips_pos=hips_pos[2 * g + 1],
@@ -153,7 +159,9 @@ def _requests(fcurves, rig, retargeter, gap_list, fps, settings, path_world, fir
             path=paths[g], style=settings.style, style_strength=settings.style_strength, tau=settings.tau,
             foot_ik=settings.foot_ik,
         ))
-    return requests
+    return requests, armature_io.Channels(key_frames, channels.location[:len(key_frames)],
+                                          [r[:len(key_frames)] for r in channels.rotation],
+                                          channels.scale[:len(key_frames)])
 
 
 def _check_model_limits(model, gap_list, fps, style):
@@ -178,12 +186,14 @@ def _solve_channels(fcurves, rig, retargeter, results, gap_list, fps):
     return [(f, rot[i:j], loc[i:j]) for f, i, j in zip(frames, cuts[:-1], cuts[1:])]
 
 
-def _channel_updates(fcurves, rig, channels, gap_list, solved):
-    """Per written channel: (bone, prop, index, [(a, b, frames, values, value_at_a, value_at_b), ...])."""
-    ends_frames = np.array([f for gap in gap_list for f in gap])
+def _channel_updates(rig, channels, gap_list, solved, at_ends):
+    """Per written channel: (bone, prop, index, [(a, b, frames, values, value_at_a, value_at_b), ...]).
+
+    at_ends: every bone's channels at the gaps' ends (start and end of each gap in turn).
+    """
     updates = []
     for bone, prop, size in channels:
-        ends = armature_io.evaluate_property(fcurves, rig, bone, prop, size, ends_frames)
+        ends = at_ends.location[:, bone] if prop == "location" else at_ends.rotation[bone]
         per_gap = []
         for g, ((a, b), (frames, rot, loc)) in enumerate(zip(gap_list, solved)):
             before, after = ends[2 * g], ends[2 * g + 1]
@@ -218,21 +228,21 @@ def inbetween(obj, scene, settings: InbetweenSettings, progress: Callable[[int, 
     rig = armature_io.describe_rig(obj)
     retargeter = rig_io.make_retargeter(obj, rig.rest_data)
     mapped = [rig.names[b] for b in retargeter.mapped_bones]
-    bone_curves = muted_curves.unmuted(gaps.bone_fcurves(channelbag, mapped))  # unmapped bones never split a gap
-    gap_list = gaps.find_gaps(bone_curves, scene.frame_current + scene.frame_subframe, settings.frame_range)
+    fcurves, muted = muted_curves.split(armature_io.fcurve_table(channelbag))   # the one pass over the curves
+    keys = gaps.read_keys(gaps.curves_of_bones(fcurves.values(), mapped))   # unmapped bones never split a gap
+    gap_list = gaps.find_gaps(keys, scene.frame_current + scene.frame_subframe, settings.frame_range)
     rotation_channels.refuse_axis_angle(mapped, [rig.rotation_modes[b] for b in retargeter.mapped_bones])
-    fcurves, muted = muted_curves.split(armature_io.fcurve_table(channelbag))
     channels = _written_channels(rig, retargeter)
     _check_locked(fcurves, rig, channels)
     path_world = path_sampling.path_world(settings, depsgraph)   # at tau 0 the path is ignored (not even sampled)
     fps = scene_fps(scene)
     model = load_inbetweener(settings.model_path, settings.threads)
     _check_model_limits(model, gap_list, fps, settings.style)
-    first_key = float(gaps.key_frames(bone_curves)[0])
-    requests = _requests(fcurves, rig, retargeter, gap_list, fps, settings, path_world, first_key)
+    first_key = float(keys.frames_of()[0])
+    requests, at_ends = _requests(fcurves, rig, retargeter, gap_list, fps, settings, path_world, first_key)
     results = whole_frames.on_whole_frames(model.fill(requests, fps, progress=progress), requests, gap_list, fps)
     solved = _solve_channels(fcurves, rig, retargeter, results, gap_list, fps)
-    updates = _channel_updates(fcurves, rig, channels, gap_list, solved)
+    updates = _channel_updates(rig, channels, gap_list, solved, at_ends)
     warnings = _warnings(fcurves, rig, channels, retargeter) + safety_checks.override_warnings(obj, mapped)
     warnings += safety_checks.nla_time_warnings(obj) + muted_curves.warnings(muted, rig, channels)
     n_sparse = None
