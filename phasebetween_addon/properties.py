@@ -58,12 +58,8 @@ class PHASEBETWEEN_PG_settings(bpy.types.PropertyGroup):
     )
     path: bpy.props.PointerProperty(
         name="Path",
-        description=(
-            "Bezier or NURBS curve the character's root (hips on the floor) follows during the gap, by Path Blend. "
-            "It is laid on the floor, walked from its end nearer the first key, and stretched or squeezed along "
-            "itself so it starts at the first key's root and ends at the second key's: keys never move, a curve "
-            "shorter, longer or beside the keys keeps its bends"
-        ),
+        description=("Bezier or NURBS curve the root follows on the floor, stretched or squeezed along itself to run "
+                     "from the first key's root to the second key's"),
         type=bpy.types.Object, poll=is_curve_object,
     )
     foot_ik: bpy.props.BoolProperty(
