@@ -18,9 +18,7 @@ import bpy
 import numpy as np
 
 from . import rig_io, rig_math
-from .runtime_bridge import skeleton
-
-retarget = rig_io.retarget
+from .runtime_bridge import retarget, skeleton
 
 EULER_MODES = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 
@@ -40,16 +38,22 @@ def bone_data_path(bone_name: str, prop: str) -> str:
 
 @dataclasses.dataclass(frozen=True)
 class Rig:
-    """An armature's bones in parent-first order and its rest pose."""
+    """An armature's bones in parent-first order: their rest, read once (``rig_io.read_rig_rest``), and what
+    evaluating their channels needs."""
 
-    names: tuple[str, ...]
-    parents: tuple[int, ...]
-    rest: np.ndarray          # (B, 4, 4) Bone.matrix_local, armature space
-    rest_data: object         # the runtime's RigRest (same bone order, with the object's matrix_world)
-    connected: np.ndarray     # (B,) bool: location channels ignored
+    rest_data: object         # the runtime's RigRest: names, parents, rest matrices, connected, matrix_world
     rotation_modes: tuple[str, ...]
     static: dict              # (bone, prop) -> current property values (used where no F-curve exists)
     unusual_flags: tuple[str, ...]  # bones whose inherit/local-location flags rig_math does not model
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self.rest_data.bone_names
+
+    @property
+    def connected(self) -> np.ndarray:
+        """(B,) bool: Bone.use_connect (location channels ignored)."""
+        return np.array(self.rest_data.connected, dtype=bool)
 
 
 def describe_rig(obj) -> Rig:
@@ -62,10 +66,6 @@ def describe_rig(obj) -> Rig:
             d, p = d + 1, p.parent
         depth[pb.name] = d
     pose_bones.sort(key=lambda pb: depth[pb.name])  # stable: keeps Blender's order within a depth
-    names = tuple(pb.name for pb in pose_bones)
-    index = {n: i for i, n in enumerate(names)}
-    parents = tuple(index[pb.parent.name] if pb.parent else -1 for pb in pose_bones)
-    rest = np.array([np.array(pb.bone.matrix_local, dtype=np.float64) for pb in pose_bones])
     static = {}
     for pb in pose_bones:
         for prop in ("location", "scale", "rotation_quaternion", "rotation_euler", "rotation_axis_angle"):
@@ -75,11 +75,7 @@ def describe_rig(obj) -> Rig:
         if not pb.bone.use_inherit_rotation or pb.bone.inherit_scale != "FULL" or not pb.bone.use_local_location
     )
     return Rig(
-        names=names,
-        parents=parents,
-        rest=rest,
-        rest_data=rig_io.read_rig_rest(obj, names),
-        connected=np.array([pb.bone.use_connect for pb in pose_bones]),
+        rest_data=rig_io.read_rig_rest(obj, [pb.name for pb in pose_bones]),
         rotation_modes=tuple(pb.rotation_mode for pb in pose_bones),
         static=static,
         unusual_flags=unusual,
