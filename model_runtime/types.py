@@ -51,8 +51,9 @@ class FillOptions:
     contact_power: float = 3.0          # skewed smooth-step power of the predicted contacts
     phase_stability: float = 0.5        # phase update: slerp weight toward the predicted phase
     phase_init: bool = False            # start each gap's phases from the phase initializer (when the model has
-    #                                     one) instead of zeros; off by default: it brought two styles within 1 cm
-    #                                     of each other (the style test of the time), see docs/features.md
+    #                                     one) instead of zeros; better on L2P and L2Q (docs/evaluation.md
+    #                                     §Starting phases) but off until a control-rig foot sinking with it
+    #                                     is fixed (docs/features.md §Starting phases)
     time_scales: tuple = (1.0, 1.3)     # told durations (x the gap) rolled out together; the one whose root
     #                                     arrives on time is kept and retimed onto the gap (model_runtime.timing);
     #                                     (1.0,) = the network's own timing only

@@ -31,7 +31,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from tools import evaluate as ev  # noqa: E402
+from tools import evaluate as ev, phase_ablation  # noqa: E402
 from tools.evaluation import (data, gap_report, gaps, int8_report, methods, plots, report, scoring,  # noqa: E402
                               style, whole_take)
 from tools.evaluation.normalisation import load_norm_stats, validation_folder, validation_names  # noqa: E402
@@ -177,6 +177,9 @@ def write_page(results: dict, info: dict, a, whole: dict | None = None) -> None:
     int8 = int8_report.section(a.out.parent / "int8_gate.json")    # tools/int8_gate.py's verdict, if run
     if int8:
         text += "\n" + int8
+    phases = phase_ablation.section(a.out.parent / "phase_ablation.json")   # tools/phase_ablation.py, if run
+    if phases:
+        text += "\n" + phases
     kept = style.kept_section(a.out)   # tools/style_report.py's section stays
     if kept:
         text = text.rstrip("\n") + "\n\n" + kept + "\n"

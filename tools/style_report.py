@@ -276,7 +276,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--one-step", action="store_true", help="only the network's one-step use of its style input "
                     "(validation samples from the prepared cache; implies --no-write)")
     ap.add_argument("--only-locomotion", action="store_true", help="dataset-2 locomotion gaps only")
-    ap.add_argument("--phase-init", action="store_true", help="FillOptions.phase_init on (off in the shipped runtime)")
+    ap.add_argument("--phase-init", action=argparse.BooleanOptionalAction, default=FillOptions().phase_init,
+                    help="FillOptions.phase_init (default: the shipped runtime's, off)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--no-write", action="store_true", help="print the tables only")
     ap.add_argument("--no-strip", dest="strip", action="store_false", help="do not draw the picture")

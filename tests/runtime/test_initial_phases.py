@@ -1,6 +1,7 @@
-"""GapRequest.initial_phases: the starting phases of a gap's phase buffer (None = all zero, today's rule).
+"""GapRequest.initial_phases: the starting phases of a gap's phase buffer (None = the runtime's rule: all zero by
+default, the phase initializer's prediction with FillOptions.phase_init on).
 
-Zeros reproduce the default output exactly, given phases reach the network's gating input at the
+Given zeros reproduce the runtime without the initializer exactly, given phases reach the network's gating input at the
 first step and change the rollout, 31 rows equal 61 rows with the later frames zero, bad arrays
 are refused naming the fix.
 """
@@ -54,7 +55,10 @@ def test_zero_phases_reproduce_the_runtime_without_initializer_exactly(model, wa
     assert model.phase_init is not None       # the shipped model has one: switched on, it differs from zeros
     predicted = model.fill(reqs, 30.0, options=FillOptions(phase_init=True))
     assert max(np.abs(a.hips_pos - b.hips_pos).max() for a, b in zip(base, predicted)) > 1e-4
-    for other in (model.fill(zero, 30.0), model.fill(short, 30.0)):
+    for a, b in zip(base, model.fill(reqs, 30.0)):           # the runtime's default: zeros (initializer off)
+        np.testing.assert_array_equal(a.local_rot, b.local_rot)
+        np.testing.assert_array_equal(a.hips_pos, b.hips_pos)
+    for other in (model.fill(zero, 30.0), model.fill(short, 30.0)):       # given (zero) phases win
         for a, b in zip(base, other):
             np.testing.assert_array_equal(a.local_rot, b.local_rot)
             np.testing.assert_array_equal(a.hips_pos, b.hips_pos)

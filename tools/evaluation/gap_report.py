@@ -5,6 +5,7 @@ from . import timing
 from .whole_take import MOVING_M
 
 LABELS = {"model": "model", "oracle_phase": "oracle phase", "model_phase_init": "phase init",
+          "model_zero_phase": "zero phase",
           "model_one_scale": "one time scale",
           "interp": "interp", "bezier": "bezier"}
 HEAD = ("content", "gaps (moving)", "method", "joint error (cm)", "progress error (% of D)",

@@ -4,11 +4,12 @@ A phase source maps the gaps of one length and the takes they were cut from to t
 phases of every gap, ``GapRequest.initial_phases`` (S, 61, C, 3) = (phi in cycles, f in Hz, A)
 of frames -30..+30 around each start key, or None for the runtime's default (all zero).
 
-    PHASE_SOURCES = {"model": zero, "model_phase_init": zero, "model_one_scale": zero, "oracle_phase": oracle}
+    PHASE_SOURCES = {"model": zero, "model_phase_init": zero, "model_zero_phase": zero, "model_one_scale": zero,
+                 "oracle_phase": oracle}
 
 ``model`` is what ships (no given phases: zero, unless the runtime's phase initializer is switched on);
-``model_phase_init`` and ``model_one_scale`` are the shipped runtime with the phase initializer
-(``model_runtime/phase_init.py``) or without timing candidates (``methods.RUNTIME_VARIANTS``); ``oracle_phase`` feeds the PAE phases of the capture
+``model_phase_init`` and ``model_zero_phase`` switch the phase initializer (``model_runtime/phase_init.py``) on or
+off, ``model_one_scale`` has no timing candidates (``methods.RUNTIME_VARIANTS``); ``oracle_phase`` feeds the PAE phases of the capture
 itself (it sees up to 1 s past the start key, so it bounds what any phase initializer can
 gain; it never ships). A further source is one entry: ``PHASE_SOURCES["phase_init"] = fn``.
 """
@@ -115,6 +116,7 @@ def oracle(gaps, takes) -> np.ndarray:
     return out
 
 
-PHASE_SOURCES = {"model": zero, "model_phase_init": zero, "model_one_scale": zero, "oracle_phase": oracle}
+PHASE_SOURCES = {"model": zero, "model_phase_init": zero, "model_zero_phase": zero, "model_one_scale": zero,
+                 "oracle_phase": oracle}
 """Method name -> phase source; every one runs the shipped model, cold, with the runtime's defaults except
 the setting ``methods.RUNTIME_VARIANTS`` names for it."""

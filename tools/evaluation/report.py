@@ -20,6 +20,8 @@ COLUMNS = (  # (header, mode, method)
     ("pure cold", "cold_start", "model_pure"),
     ("phase init", "history", "model_phase_init"),
     ("phase init cold", "cold_start", "model_phase_init"),
+    ("zero phase", "history", "model_zero_phase"),
+    ("zero phase cold", "cold_start", "model_zero_phase"),
     ("one time scale", "history", "model_one_scale"),
     ("one time scale cold", "cold_start", "model_one_scale"),
     ("oracle phase", "history", "oracle_phase"),
