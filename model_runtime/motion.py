@@ -143,7 +143,7 @@ def from_world(world_pos: np.ndarray, world_rot: np.ndarray, fps: float = 30.0) 
 
 
 def from_bvh(b, scale: float = 0.01) -> Motion:
-    """A parsed :class:`~model_runtime.bvh.Bvh` with the canonical joint names -> Motion.
+    """A parsed :class:`~training.bvh.Bvh` with the canonical joint names -> Motion.
 
     ``scale`` converts file units to metres (the training data is in cm). Extra joints are
     ignored; their transforms still feed the FK of their children.

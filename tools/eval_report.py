@@ -32,10 +32,10 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 from tools import evaluate as ev, phase_ablation  # noqa: E402
-from tools.evaluation import (data, gap_report, gaps, int8_report, methods, plots, report, scoring,  # noqa: E402
+from evaluation import (data, gap_report, gaps, int8_report, methods, plots, report, scoring,  # noqa: E402
                               style, whole_take)
-from tools.evaluation.normalisation import load_norm_stats, validation_folder, validation_names  # noqa: E402
-from tools.evaluation.progress import Progress  # noqa: E402
+from evaluation.normalisation import load_norm_stats, validation_folder, validation_names  # noqa: E402
+from evaluation.progress import Progress  # noqa: E402
 
 DOCS = REPO / "docs"
 SUMMARY_START, SUMMARY_END = "<!-- SUMMARY:START -->", "<!-- SUMMARY:END -->"

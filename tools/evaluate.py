@@ -23,11 +23,11 @@ Progress goes to stderr; the JSON goes to --json (and a summary table to stdout)
                         "interp": {...}, "bezier": {...}, "model_no_bidir": {...}, "model_no_phase": {...}}, ...},
      "seconds", "model", "model_no_phase", "norm_stats"}
 
-``--whole-take`` instead cuts gaps from every take, short ones included (tools/evaluation/gaps.py:
+``--whole-take`` instead cuts gaps from every take, short ones included (evaluation/gaps.py:
 start keys 3 frames in, then every 40 frames; cold start), and reports the joint error and the root's
 timing (progress error, arrival, backtrack, overshoot) per content group; methods model,
 oracle_phase (the capture's PAE phases as starting phases; needs torch), interp, bezier. JSON layout:
-tools/evaluation/whole_take.py.
+evaluation/whole_take.py.
 """
 from __future__ import annotations
 
@@ -41,9 +41,9 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from tools.evaluation import data, dump, gaps, methods, phase_sources, scoring, whole_take  # noqa: E402
-from tools.evaluation.normalisation import DEFAULT_PATH as NORM_STATS_PATH, load_norm_stats  # noqa: E402
-from tools.evaluation.progress import Progress  # noqa: E402
+from evaluation import data, dump, gaps, methods, phase_sources, scoring, whole_take  # noqa: E402
+from evaluation.normalisation import DEFAULT_PATH as NORM_STATS_PATH, load_norm_stats  # noqa: E402
+from evaluation.progress import Progress  # noqa: E402
 
 DEFAULT_LENGTHS = (5, 15, 30, 45, 60, 90, 120)
 NO_PHASE_DEFAULT = REPO / "runs" / "moe_nophase" / "nophase.onnx"

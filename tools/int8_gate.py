@@ -43,8 +43,8 @@ DRIFT_FRAMES = (30, 60, 90, 119)
 def metric_table(fp32: Inbetweener, int8: Inbetweener, limit: int | None) -> dict:
     """{mode: {length: {metric: (fp32, int8)}}} on the validation windows."""
     from tools import evaluate as ev
-    from tools.evaluation import data
-    from tools.evaluation.normalisation import load_norm_stats, validation_folder, validation_names
+    from evaluation import data
+    from evaluation.normalisation import load_norm_stats, validation_folder, validation_names
 
     takes = data.load_takes(validation_folder(), names=validation_names())
     stats = load_norm_stats(None)

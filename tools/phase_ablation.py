@@ -39,8 +39,8 @@ METRICS = {"L2P": "L2P", "L2Q": "L2Q", "foot_skate": "foot skate (cm/frame)"}
 def run(lengths, limit: int | None, threads: int) -> dict:
     """{"modes": {mode: {length: {method: {metric: value}}}}, "windows": {length: count}, ...}."""
     from tools import evaluate as ev
-    from tools.evaluation import data
-    from tools.evaluation.normalisation import load_norm_stats, validation_folder, validation_names
+    from evaluation import data
+    from evaluation.normalisation import load_norm_stats, validation_folder, validation_names
 
     takes = data.load_takes(validation_folder(), names=validation_names())
     stats = load_norm_stats(None)

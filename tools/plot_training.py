@@ -56,7 +56,8 @@ def load_take(name: str, fixture: str) -> tuple[dict, str]:
     if (cache / f"{name}.npz").exists():
         (t,) = load_prepared(cache, [name])
         return t, name
-    from model_runtime import bvh, motion
+    from model_runtime import motion
+    from training import bvh
     m = motion.from_bvh(bvh.read_bvh(REPO / "tests" / "fixtures" / fixture))
     return {"std_" + k: v for k, v in m.arrays().items()}, f"tests/fixtures/{fixture} (excerpt of {name})"
 

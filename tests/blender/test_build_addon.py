@@ -33,6 +33,8 @@ def test_zip_holds_addon_runtime_model_and_wheels(linux_zip, tiny_model):
     assert not any("__pycache__" in n or n.endswith(".pyc") for n in names)
     assert not any("style_recogniser" in n or "training" in n.split("/")[:-1] for n in names), \
         "the style recogniser is an evaluation instrument, never shipped"
+    offline = ("evaluation/", "model_runtime/metrics.py", "model_runtime/baselines.py", "model_runtime/bvh.py")
+    assert not [n for n in names if n.startswith(offline)], "metrics, baselines, BVH and evaluation are offline code"
     assert model == Path(tiny_model).read_bytes()
     assert "platforms = [\"windows-x64\"" in (REPO / "blender_manifest.toml").read_text()  # tracked file untouched
 

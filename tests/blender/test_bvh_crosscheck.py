@@ -6,7 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from model_runtime import bvh, motion
+from model_runtime import motion
+from training import bvh
 from model_runtime.skeleton import SKELETON, to_blender
 
 bpy = pytest.importorskip("bpy")

@@ -11,7 +11,7 @@ from model_runtime import quat
 from model_runtime.inbetween import Inbetweener
 from model_runtime.skeleton import SKELETON, to_blender
 from tools import evaluate as ev
-from tools.evaluation import data, dump, methods
+from evaluation import data, dump, methods
 
 bpy = pytest.importorskip("bpy")
 

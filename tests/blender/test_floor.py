@@ -15,7 +15,8 @@ import bpy
 import numpy as np
 import pytest
 
-from model_runtime import bvh, motion, quat
+from model_runtime import motion, quat
+from training import bvh
 from model_runtime.floor import STANCE_ANKLE_HEIGHT
 from model_runtime.skeleton import SKELETON
 from tests.blender import addon_helpers as h

@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from model_runtime import bvh, motion, quat
+from model_runtime import motion, quat
 from model_runtime.retarget import STANCE_PITCH_DEG
+from training import bvh
 from model_runtime.skeleton import SKELETON, to_blender
 from tests.runtime.rig_fixtures import MIXAMO_TPOSE
 

@@ -4,7 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from model_runtime import baselines, quat
+from evaluation import baselines
+from model_runtime import quat
 from model_runtime.skeleton import SKELETON
 
 J = SKELETON.n_joints

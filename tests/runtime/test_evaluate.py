@@ -10,12 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from model_runtime import bvh, quat
+from model_runtime import quat
+from training import bvh
 from model_runtime.inbetween import Inbetweener
-from model_runtime.metrics import NormStats
+from evaluation.metrics import NormStats
 from model_runtime.skeleton import SKELETON
 from tools import evaluate as ev
-from tools.evaluation import data, dump, methods, normalisation
+from evaluation import data, dump, methods, normalisation
 
 REPO = Path(__file__).resolve().parents[2]
 FIXTURES = REPO / "tests" / "fixtures"

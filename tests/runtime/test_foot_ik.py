@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from model_runtime import ik, quat
-from model_runtime.metrics import foot_skate
+from evaluation.metrics import foot_skate
 from model_runtime.skeleton import LEG_CHAINS, SKELETON, TOE_JOINTS
 
 

@@ -1,4 +1,5 @@
-"""The one-way wall: every model_runtime module imports with bpy and torch unimportable.
+"""The one-way wall: every model_runtime module imports with bpy, torch, training and evaluation
+unimportable; evaluation needs no bpy or torch; training never imports evaluation.
 
 Modules are discovered by walking the package folder, so a new module is
 checked without touching this file. Each probe runs in a fresh, isolated
@@ -6,6 +7,7 @@ interpreter (``python -I``) with tests/import_blocker.py installed first.
 """
 from __future__ import annotations
 
+import ast
 import json
 import shutil
 import subprocess
@@ -17,9 +19,11 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 BLOCKER = REPO / "tests" / "import_blocker.py"
-RUNTIME_BLOCKED = ("bpy", "bmesh", "mathutils", "bpy_extras", "torch", "training", "phasebetween_addon")
-"""model_runtime needs numpy and onnxruntime only, and nothing imports training or the add-on."""
-TORCH_FREE_TRAINING = ("training.data_access", "training.make_split", "training.style_recogniser")
+RUNTIME_BLOCKED = ("bpy", "bmesh", "mathutils", "bpy_extras", "torch", "training", "evaluation", "phasebetween_addon")
+"""model_runtime needs numpy and onnxruntime only, and imports neither the offline packages nor the add-on."""
+EVALUATION_BLOCKED = ("bpy", "bmesh", "mathutils", "bpy_extras", "torch", "phasebetween_addon")
+"""evaluation runs outside Blender and without torch (its training imports are the torch-free modules, lazily)."""
+TORCH_FREE_TRAINING = ("training.bvh", "training.data_access", "training.make_split", "training.style_recogniser")
 """training modules documented not to need torch (tools and runtime tests use them)."""
 
 PROBE = textwrap.dedent(r"""
@@ -62,7 +66,33 @@ def probe(root: Path, blocked: tuple[str, ...], modules: list[str], cwd: Path) -
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def imported_names(path: Path, package: str) -> set[str]:
+    """Absolute names of every module that ``path`` imports anywhere (function bodies too), relative
+    imports resolved against ``package`` (the dotted package the file belongs to)."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            names |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            base = package.split(".")[:len(package.split(".")) - node.level + 1] if node.level else []
+            mod = ".".join([*base, node.module] if node.module else base)
+            names |= {mod} | {f"{mod}.{a.name}" for a in node.names}
+    return names
+
+
+def static_imports(package_dir: Path, package: str) -> dict[str, set[str]]:
+    """{module file (relative to the repository): top-level packages it imports}, over a package's files."""
+    out = {}
+    for f in sorted(package_dir.rglob("*.py")):
+        if "__pycache__" in f.parts:
+            continue
+        pkg = ".".join((package, *f.relative_to(package_dir).parent.parts))
+        out[f.relative_to(package_dir.parent).as_posix()] = {n.partition(".")[0] for n in imported_names(f, pkg)}
+    return out
+
+
 RUNTIME_MODULES = package_modules(REPO / "model_runtime", "model_runtime")
+EVALUATION_MODULES = package_modules(REPO / "evaluation", "evaluation")
 
 
 @pytest.fixture(scope="module")
@@ -81,6 +111,41 @@ def test_module_imports_without_bpy_and_torch(runtime_probe, module):
 
 def test_no_blocked_module_was_loaded(runtime_probe):
     assert runtime_probe["leaked"] == []
+
+
+@pytest.mark.parametrize("package, forbidden", [
+    ("model_runtime", {"bpy", "bmesh", "mathutils", "bpy_extras", "torch", "training", "evaluation",
+                       "phasebetween_addon", "tools", "tests"}),
+    ("training", {"evaluation", "phasebetween_addon", "tools", "tests"}),
+    ("evaluation", {"phasebetween_addon", "tools", "tests"}),
+])
+def test_no_import_against_the_direction(package, forbidden):
+    """Also the imports inside functions, which the probes never run: the arrows point one way only."""
+    found = {f: sorted(names & forbidden) for f, names in static_imports(REPO / package, package).items()}
+    assert {f: n for f, n in found.items() if n} == {}
+
+
+def test_the_static_scan_sees_lazy_and_relative_imports(tmp_path):
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "sub" / "m.py").write_text("def f():\n    import torch.nn\n    from ..other import x\n    from . import y\n")
+    assert static_imports(pkg, "pkg") == {"pkg/sub/m.py": {"torch", "pkg"}}
+    assert {"pkg.other", "pkg.other.x", "pkg.sub.y"} <= imported_names(pkg / "sub" / "m.py", "pkg.sub")
+
+
+@pytest.fixture(scope="module")
+def evaluation_probe(tmp_path_factory):
+    return probe(REPO, EVALUATION_BLOCKED, EVALUATION_MODULES, tmp_path_factory.mktemp("cwd"))
+
+
+def test_walk_finds_the_evaluation_modules():
+    assert {"evaluation.metrics", "evaluation.baselines", "evaluation.scoring"} <= set(EVALUATION_MODULES)
+
+
+@pytest.mark.parametrize("module", EVALUATION_MODULES)
+def test_evaluation_module_imports_without_bpy_and_torch(evaluation_probe, module):
+    assert evaluation_probe["errors"][module] is None, evaluation_probe["errors"][module]
+    assert evaluation_probe["leaked"] == []
 
 
 def test_the_blocker_blocks(tmp_path):

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import onnx
 
-from tools.evaluation import int8_report
+from evaluation import int8_report
 
 REPO = Path(__file__).resolve().parents[2]
 GATE = REPO / "docs" / "int8_gate.json"

@@ -7,7 +7,9 @@ import pathlib
 import numpy as np
 import pytest
 
-from model_runtime import baselines, bvh, metrics, motion, quat
+from evaluation import baselines, metrics
+from model_runtime import motion, quat
+from training import bvh
 from model_runtime.skeleton import HIPS, SKELETON, TOE_JOINTS
 
 J = SKELETON.n_joints

@@ -4,7 +4,8 @@ import pathlib
 import numpy as np
 import pytest
 
-from model_runtime import bvh, motion, quat
+from model_runtime import motion, quat
+from training import bvh
 from model_runtime.skeleton import SKELETON
 
 FIX = pathlib.Path(__file__).resolve().parents[1] / "fixtures"

@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from model_runtime import bvh, motion, quat, rigs
+from model_runtime import motion, quat, rigs
+from training import bvh
 from model_runtime.floor import STANCE_ANKLE_HEIGHT, STANCE_TOE_HEIGHT, foot_clearance, keys_floor
 from model_runtime.ik import reachable_targets
 from model_runtime.retarget import Retargeter, RigRest

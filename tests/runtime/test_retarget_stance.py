@@ -9,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from model_runtime import bvh, motion, quat, rigs
+from model_runtime import motion, quat, rigs
+from training import bvh
 from model_runtime.errors import InputError
 from model_runtime.retarget import STANCE_PITCH_DEG, Retargeter, RigRest
 from model_runtime.skeleton import SKELETON

@@ -1,4 +1,4 @@
-"""tools/style_report.py and tools/evaluation/style.py: labels, the style-accuracy bookkeeping, the page section."""
+"""tools/style_report.py and evaluation/style.py: labels, the style-accuracy bookkeeping, the page section."""
 from __future__ import annotations
 
 import json
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from tools import style_report
-from tools.evaluation import data, style
-from tools.evaluation.normalisation import load_norm_stats
+from evaluation import data, style
+from evaluation.normalisation import load_norm_stats
 from training import style_recogniser as sr
 
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from tools import evaluate as ev
-from tools.evaluation import data, gap_report, gaps, timing, whole_take
+from evaluation import data, gap_report, gaps, timing, whole_take
 
 REPO = Path(__file__).resolve().parents[2]
 FIXTURES = REPO / "tests" / "fixtures"

@@ -1,12 +1,12 @@
-"""The committed L2P statistics (tools/evaluation/norm_stats.json) come from exactly the training split."""
+"""The committed L2P statistics (evaluation/norm_stats.json) come from exactly the training split."""
 from __future__ import annotations
 
 import re
 
 import numpy as np
 
-from model_runtime.metrics import NormStats, canonicalize_window, window_starts
-from tools.evaluation import data, normalisation
+from evaluation.metrics import NormStats, canonicalize_window, window_starts
+from evaluation import data, normalisation
 
 
 def header_frames(path) -> int:

@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from model_runtime import bvh, features as FT, motion, quat
+from model_runtime import features as FT, motion, quat
+from training import bvh
 from model_runtime.skeleton import SKELETON
 from training.prepare import load_prepared, prepare_take
 from training.samples import SampleBank, SampleConfig

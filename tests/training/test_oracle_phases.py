@@ -7,9 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from model_runtime import bvh, motion
+from model_runtime import motion
+from training import bvh
 from model_runtime.inbetween import Inbetweener
-from tools.evaluation import data, gaps, phase_sources, whole_take
+from evaluation import data, gaps, phase_sources, whole_take
 from training.pae import load_weights
 from training.train_pae import curves_of, take_phases
 

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from model_runtime import bvh, motion
+from model_runtime import motion
+from training import bvh
 from model_runtime.skeleton import FPS, SKELETON
 from training.pae import PAE, PAEConfig, load_weights, save_weights
 from training.train_pae import curves_of, take_phases

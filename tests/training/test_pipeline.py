@@ -17,10 +17,10 @@ import onnxruntime as ort
 import pytest
 import torch
 
-from model_runtime import bvh, contract, features as FT, motion
+from model_runtime import contract, features as FT, motion
 from model_runtime.session import ModelSession
 from model_runtime.styles import STYLES
-from training import export_onnx, phase_init, recipe, train_moe, train_pae
+from training import bvh, export_onnx, phase_init, recipe, train_moe, train_pae
 from training.common import validation_names
 from training.prepare import code_fingerprint, find_takes, load_prepared, prepare, prepare_take
 

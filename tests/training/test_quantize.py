@@ -9,7 +9,8 @@ import numpy as np
 import onnx
 import pytest
 
-from model_runtime import GapRequest, bvh, motion
+from model_runtime import GapRequest, motion
+from training import bvh
 from model_runtime.inbetween import Inbetweener
 from model_runtime.session import ModelSession
 from training import quantize

@@ -1,6 +1,6 @@
 """L2P normalisation statistics from the training split, computed once and stored beside this file.
 
-    python tools/evaluation/normalisation.py [--out PATH]    # (re)compute from the training takes
+    python evaluation/normalisation.py [--out PATH]    # (re)compute from the training takes
 
 The statistics (LaFAN1 rule: per-coordinate mean and std of the canonical global
 joint positions over windows of 50 frames, stride 20) come from every take of the training
@@ -14,11 +14,11 @@ import sys
 from pathlib import Path
 
 if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from model_runtime.metrics import NormStats, compute_norm_stats  # noqa: E402
-from tools.evaluation.data import take_from_bvh  # noqa: E402
-from tools.evaluation.progress import Progress  # noqa: E402
+from evaluation.metrics import NormStats, compute_norm_stats  # noqa: E402
+from evaluation.data import take_from_bvh  # noqa: E402
+from evaluation.progress import Progress  # noqa: E402
 
 DEFAULT_PATH = Path(__file__).resolve().with_name("norm_stats.json")
 

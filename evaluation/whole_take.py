@@ -103,7 +103,7 @@ def evaluate(takes, groups: list[str], lengths, model, method_names=DEFAULT_METH
     """Run every method on the whole-take gaps of each length; the result dict of the module docstring.
 
     groups: content group per take; model: an Inbetweener (None leaves the model methods out);
-    progress: a :class:`~tools.evaluation.progress.Progress` counting generated frames of model methods.
+    progress: a :class:`~evaluation.progress.Progress` counting generated frames of model methods.
     """
     names = [m for m in method_names if m in BASELINES or model is not None]
     unknown = sorted(set(names) - set(KNOWN_METHODS))

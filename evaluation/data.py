@@ -19,8 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from model_runtime import bvh, metrics, quat
+from model_runtime import quat
 from model_runtime.skeleton import FPS, HIPS, SKELETON, TOE_JOINTS
+from training import bvh
+
+from . import metrics
 
 CONTEXT = 10   # frames before the transition; the last one is the start key
 FUTURE = 10    # frames from the target key on

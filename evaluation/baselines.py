@@ -1,7 +1,7 @@
 """Non-learned in-betweening baselines, returning GapResult-style arrays.
 
 Every baseline takes the two key poses (canonical: ``(J, 4)`` parent-local w-first
-rotations of :data:`~.skeleton.SKELETON` and a ``(3,)`` Hips world position, metres, Y up)
+rotations of :data:`~model_runtime.skeleton.SKELETON` and a ``(3,)`` Hips world position, metres, Y up)
 and ``n_frames = N``, the number of frames strictly inside the gap (a gap of ``G`` frames
 from key to key has ``N = G - 1``). Frame ``i = 1..N`` sits at the normalised time
 ``t_i = i / (N + 1)``. Results: ``local_rot (N, J, 4)`` unit quaternions, ``hips_pos (N, 3)``.
@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import quat
-from .skeleton import SKELETON
+from model_runtime import quat
+from model_runtime.skeleton import SKELETON
 
 BLENDER_HANDLE_CONT_ACCEL = 1.0 / 3.0
 """Handle length (fraction of the key interval) of Blender's two-key auto-clamped Bezier with the

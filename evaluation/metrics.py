@@ -1,8 +1,8 @@
 """Evaluation metrics: LaFAN1 benchmark (L2P, L2Q, NPSS), foot skate, angular joint updates, end-pose error.
 
 Motions are canonical: ``local_rot (F, J, 4)`` parent-local w-first rotations of
-:data:`~.skeleton.SKELETON` and ``hips_pos (F, 3)`` world metres, Y up; positions
-and global rotations come from :func:`.quat.fk`. ``J = SKELETON.n_joints``.
+:data:`~model_runtime.skeleton.SKELETON` and ``hips_pos (F, 3)`` world metres, Y up; positions
+and global rotations come from :func:`model_runtime.quat.fk`. ``J = SKELETON.n_joints``.
 
 Character facing (used by the canonicalisation and the Hips term of the angular
 joint updates): ``v = normalize(h(UpperLeg_L - UpperLeg_R)) + normalize(h(UpperArm_L - UpperArm_R))``
@@ -26,8 +26,8 @@ from typing import Iterable, NamedTuple
 
 import numpy as np
 
-from . import quat
-from .skeleton import FACING_JOINTS, FPS, SKELETON, TOE_JOINTS
+from model_runtime import quat
+from model_runtime.skeleton import FACING_JOINTS, FPS, SKELETON, TOE_JOINTS
 
 Y_AXIS = np.array([0.0, 1.0, 0.0])
 PAPER_GT_FOOT_SKATE_CM = 0.32

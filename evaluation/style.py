@@ -30,11 +30,12 @@ from pathlib import Path
 
 import numpy as np
 
-from model_runtime import metrics, quat
+from model_runtime import quat
 from model_runtime.skeleton import FPS, SKELETON, TOE_JOINTS
 from model_runtime.styles import AUTO, canonical_style
 from model_runtime.types import FillOptions
 
+from . import metrics
 from .gaps import Gaps, content_label, cut_gaps
 from .methods import requests_for
 
@@ -79,7 +80,7 @@ class TakeLabel:
 
 
 def take_labels(folder: str | Path, takes) -> list[TakeLabel]:
-    """Part, style and content of each take of ``tools.evaluation.data.load_takes(folder)``."""
+    """Part, style and content of each take of ``evaluation.data.load_takes(folder)``."""
     folder = Path(folder)
     out = []
     for t in takes:
@@ -248,9 +249,9 @@ def one_step(session, n: int = 12000, seed: int = 0, factors=(1.0, 2.0, 4.0)) ->
 
     names = sorted(v for v in validation_names() if v.startswith("dataset-2_") and v.split("_")[1] in LOCOMOTION)
     takes = load_prepared(prepared_dir(), names)
-    pae = Path(__file__).resolve().parents[2] / "training" / "assets" / "pae.npz"
+    pae = Path(__file__).resolve().parents[1] / "training" / "assets" / "pae.npz"
     with np.load(pae) as z:
-        pdir = Path(__file__).resolve().parents[2] / ".cache" / "phases" / json.loads(str(z["__meta__"]))["run_id"]
+        pdir = Path(__file__).resolve().parents[1] / ".cache" / "phases" / json.loads(str(z["__meta__"]))["run_id"]
     phases = []
     for t in takes:
         with np.load(pdir / f"{t['name']}.npz") as z:

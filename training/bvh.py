@@ -12,7 +12,7 @@ import os
 
 import numpy as np
 
-from . import quat
+from model_runtime import quat
 
 
 @dataclasses.dataclass

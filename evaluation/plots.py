@@ -100,7 +100,7 @@ def stick_strip(rows: list[tuple[str, np.ndarray, np.ndarray]], w: Windows, inde
 
     rows: (label, local_rot (T, J, 4), hips_pos (T, 3)) full windows; w, index: the window they fill.
     """
-    from model_runtime.metrics import canonicalize_window
+    from .metrics import canonicalize_window
 
     plt = _pyplot()
     can = canonicalize_window(w.local_rot[index], w.hips_pos[index], pivot=START_KEY)

@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from model_runtime import metrics, quat
-from model_runtime.metrics import NormStats
+from model_runtime import quat
 from model_runtime.skeleton import FPS, SKELETON
 
+from . import metrics
 from .data import CONTEXT, FUTURE, START_KEY, Take, Windows
 
 METRICS = ("L2P", "L2Q", "NPSS", "foot_skate", "aju", "end_pos_cm", "end_rot_deg")

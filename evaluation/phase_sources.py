@@ -23,7 +23,7 @@ from model_runtime import motion
 from model_runtime.features import PHASE_CHANNELS
 from model_runtime.skeleton import FPS
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[1]
 PAE_WEIGHTS = REPO / "training" / "assets" / "pae.npz"
 HALF = 30            # frames each side of the start key
 CACHE_DIR = REPO / ".cache" / "phases"
@@ -78,7 +78,7 @@ class PaePhases:
             return json.loads(str(z["__meta__"]))["run_id"]
 
     def of(self, take) -> np.ndarray:
-        """(F, C, 3) float64 phases of a :class:`~tools.evaluation.data.Take` (kept per take name)."""
+        """(F, C, 3) float64 phases of a :class:`~evaluation.data.Take` (kept per take name)."""
         if take.name not in self._done:
             cached = self.cache_dir / self.run_id() / f"{Path(take.name).name}.npz"
             ph = None

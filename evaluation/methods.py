@@ -1,10 +1,10 @@
 """What fills each window's transition: the baselines and the model's batched rollouts.
 
-Every method maps :class:`~tools.evaluation.data.Windows` (S windows, transition length n)
+Every method maps :class:`~evaluation.data.Windows` (S windows, transition length n)
 to local_rot (S, n, J, 4) and hips_pos (S, n, 3): the frames strictly inside the gap between
 the start key (window frame 9) and the target key (frame 10 + n). Anything with the same
 ``start_key``, ``target``, ``transition``, ``n`` and arrays works too (the whole-take
-:class:`~tools.evaluation.gaps.Gaps`: start key 0, target key n + 1).
+:class:`~evaluation.gaps.Gaps`: start key 0, target key n + 1).
 """
 from __future__ import annotations
 
@@ -13,10 +13,10 @@ import inspect
 
 import numpy as np
 
-from model_runtime import baselines
 from model_runtime.skeleton import FPS
 from model_runtime.types import FillOptions, GapRequest
 
+from . import baselines
 from .data import Windows
 
 CHUNK = 1024
@@ -25,7 +25,7 @@ length fits one call, which was 25 % faster than chunks of 256 (fewer per-step P
 
 
 def run_baseline(fn, w: Windows) -> tuple[np.ndarray, np.ndarray]:
-    """A two-key baseline of model_runtime.baselines applied to every window."""
+    """A two-key baseline of evaluation.baselines applied to every window."""
     k = w.start_key
     out = [fn(w.local_rot[s, k], w.hips_pos[s, k], w.local_rot[s, w.target],
               w.hips_pos[s, w.target], w.n) for s in range(len(w))]

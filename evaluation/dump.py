@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from model_runtime import bvh
+from training import bvh
 from model_runtime.skeleton import FPS, SKELETON
 
 from .data import Windows
