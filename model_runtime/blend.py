@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kinematics import clamp, slerp_dir
+from .kinematics import clamp
 
 
 def bidirectional_lambda(elapsed, total, schedule: str = "quadratic", enabled: bool = True) -> np.ndarray:
@@ -55,9 +55,3 @@ def smooth_position(prev_pos, vel, predicted, weight: float = 0.5, dt: float = 1
     docs/features.md §Pose decoding and smoothing.
     """
     return lerp(prev_pos + vel * dt, predicted, weight)
-
-
-def blend_root(ego, goal, lam):
-    """Root from ego/goal (pos (B,3), unit fwd (B,3), vel (B,3)) with per-row lambda (B,): lerp, slerp, lerp."""
-    l3 = lam[:, None]
-    return lerp(ego[0], goal[0], l3), slerp_dir(ego[1], goal[1], lam), lerp(ego[2], goal[2], l3)

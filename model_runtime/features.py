@@ -223,11 +223,6 @@ def encode_output(*, root_pos, root_rot, goal_pos, goal_rot,
 
 
 # ---------------------------------------------------------------- decoding (runtime)
-def _yaw_frame(pos2, fwd2):
-    """xz position (…,2) and forward (…,2) -> world pos (…,3) on y=0, yaw rotation (…,4)."""
-    return from_xz(pos2), quat.yaw_from_forward(from_xz(fwd2))
-
-
 def decode_root(Y, *, root_pos, root_rot, goal_pos, goal_rot):
     """Next-root predictions in world space.
 
@@ -280,8 +275,3 @@ def decode_pose(Y, *, next_root_pos, next_root_rot, goal_rot, target_pos):
 def decode_contacts(Y) -> np.ndarray:
     """(B, 5) raw predicted contacts (not yet clamped or smoothed)."""
     return OUTPUT.get(Y, "contacts")[:, 0].astype(np.float64)
-
-
-def decode_phase(Y) -> np.ndarray:
-    """(B, 7, C, 4) raw phase predictions (A sin, A cos, A, f) for keys 0..+1 s of i+1."""
-    return OUTPUT.get(Y, "phase").reshape(Y.shape[0], PAST_KEYS, PHASE_CHANNELS, 4).astype(np.float64)

@@ -12,7 +12,8 @@ import numpy as np
 
 from . import floor as floor_heights
 from . import quat
-from .kinematics import cross, unit
+from .kinematics import unit
+from .quat import cross
 from .skeleton import LEG_CHAINS, SKELETON
 
 FOOT_CONTACTS = tuple(SKELETON.contact_joints.index(c[2]) for c in LEG_CHAINS)

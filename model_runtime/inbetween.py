@@ -75,15 +75,6 @@ class Inbetweener:
         options: overrides ``self.options`` (see :class:`FillOptions`).
         Raises InputError (bad request, nothing run), InferenceError (the model produced NaN/inf).
         """
-        return [r for r, _ in self._fill(requests, fps, progress, options)]
-
-    def fill_debug(self, requests, fps, progress=None, options=None) -> list[tuple[GapResult, dict]]:
-        """Like :meth:`fill`, also returning per gap the 30 Hz motion before and after each post-pass:
-        dict with times, raw (rot, hips), landed (rot, hips), final (rot, hips), contacts, keys."""
-        return self._fill(requests, fps, progress, options)
-
-    # ------------------------------------------------------------------
-    def _fill(self, requests, fps, progress, options):
         opts = options or self.options
         try:
             fps = float(fps)
@@ -134,13 +125,10 @@ class Inbetweener:
             rot = np.zeros((0, SKELETON.n_joints, 4))
             hips = np.zeros((0, 3))
             contacts = np.zeros((0, len(SKELETON.contact_joints)))
-            raw = landed = (rot, hips)
         else:
             rot, hips, contacts = r["rot"], r["hips"], r["contacts"]
-            raw = (rot, hips)
             if opts.landing:
                 rot, hips = land(rot, hips, times, c.q0, c.p0, c.q1, c.p1, c.duration, opts.landing_window_s, FPS)
-            landed = (rot, hips)
             if c.foot_ik:
                 rot = apply_foot_ik(rot, hips, contacts, times, c.duration, r["root_fwd"], opts.ik_fade_s,
                                     opts.ik_threshold, opts.ik_release, opts.ik_max_offset, _keys_floor(c))
@@ -158,9 +146,4 @@ class Inbetweener:
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(p)) and np.all(np.isfinite(cc))):
             raise InferenceError(f"gap {index}: the post-processing produced invalid values; nothing was changed. "
                                  "Try keys closer together or a shorter gap.")
-        result = GapResult(local_rot=q, hips_pos=p, contacts=cc, times_s=t_out)
-        debug = {"times": times, "raw": raw, "landed": landed, "final": (rot, hips), "contacts": contacts,
-                 "keys": (c.q0, c.p0, c.q1, c.p1), "duration": c.duration,
-                 "root_fwd": None if r is None else r["root_fwd"],
-                 "time_scale": 1.0 if r is None else r["scale"]}
-        return result, debug
+        return GapResult(local_rot=q, hips_pos=p, contacts=cc, times_s=t_out)

@@ -39,27 +39,6 @@ def yaw_to_local(f: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.concatenate([fz * vx - fx * vz, vy, fx * vx + fz * vz], axis=-1)
 
 
-def yaw_from_local(f: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Yaw-frame vectors v (..., 3) to world (rotation only)."""
-    fx, fz = f[..., 0:1], f[..., 2:3]
-    vx, vy, vz = v[..., 0:1], v[..., 1:2], v[..., 2:3]
-    return np.concatenate([fz * vx + fx * vz, vy, fz * vz - fx * vx], axis=-1)
-
-
-def xz_to_local(f: np.ndarray, v2: np.ndarray) -> np.ndarray:
-    """World xz vectors (..., 2) into the yaw frame f (..., 3) -> (..., 2)."""
-    fx, fz = f[..., 0:1], f[..., 2:3]
-    vx, vz = v2[..., 0:1], v2[..., 1:2]
-    return np.concatenate([fz * vx - fx * vz, fx * vx + fz * vz], axis=-1)
-
-
-def xz_from_local(f: np.ndarray, v2: np.ndarray) -> np.ndarray:
-    """Yaw-frame xz vectors (..., 2) to world xz (..., 2)."""
-    fx, fz = f[..., 0:1], f[..., 2:3]
-    vx, vz = v2[..., 0:1], v2[..., 1:2]
-    return np.concatenate([fz * vx + fx * vz, fz * vz - fx * vx], axis=-1)
-
-
 def horizontal_unit(v: np.ndarray, fallback=(0.0, 0.0, 1.0)) -> np.ndarray:
     """Horizontal part of v (..., 3), normalised; ``fallback`` (broadcast against v) where it vanishes."""
     h = v * _XZ
@@ -67,16 +46,6 @@ def horizontal_unit(v: np.ndarray, fallback=(0.0, 0.0, 1.0)) -> np.ndarray:
     if _all_above(n, 1e-9):
         return h / n
     return np.where(n > 1e-9, h / np.maximum(n, 1e-12), np.asarray(fallback, dtype=np.float64))
-
-
-def forward_of(yaw_q: np.ndarray) -> np.ndarray:
-    """Yaw quaternions (..., 4) -> forward vectors (..., 3)."""
-    return horizontal_unit(quat.rotate(yaw_q, np.broadcast_to([0.0, 0.0, 1.0], yaw_q.shape[:-1] + (3,))))
-
-
-def yaw_quat(f: np.ndarray) -> np.ndarray:
-    """Forward vectors (..., 3) -> yaw quaternions (..., 4) (== quat.yaw_from_forward)."""
-    return quat.yaw_from_forward(f)
 
 
 # ---------------------------------------------------------------- directions
@@ -134,11 +103,6 @@ def slerp_weighted(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- joint rotations as matrices
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b over the last axis (..., 3)."""
-    return _cross_rolled(a[..., _ROLL], b[..., _ROLL])
-
-
 def _cross_rolled(a5: np.ndarray, b5: np.ndarray) -> np.ndarray:
     """a x b from a and b rolled to (x, y, z, x, y) (..., 5): component i is a_{i+1} b_{i+2} - a_{i+2} b_{i+1}."""
     return a5[..., 1:4] * b5[..., 2:5] - a5[..., 2:5] * b5[..., 1:4]
@@ -157,7 +121,7 @@ def look_matrix(forward: np.ndarray, up: np.ndarray, out: np.ndarray | None = No
     xn = np.sqrt(dot(x, x))[..., None]
     bad = xn < 1e-6
     if bad.any():
-        alt = cross(np.where(np.abs(z[..., :1]) < 0.9, [1.0, 0, 0], [0, 1.0, 0]), z)
+        alt = quat.cross(np.where(np.abs(z[..., :1]) < 0.9, [1.0, 0, 0], [0, 1.0, 0]), z)
         x = np.where(bad, alt, x)
         xn = np.sqrt(dot(x, x))[..., None]
     x = np.divide(x, np.maximum(xn, EPS), out=M[..., 0])
@@ -180,13 +144,4 @@ def local_from_world(world_R: np.ndarray) -> np.ndarray:
     out = np.empty_like(world_R)
     out[..., 0, :, :] = world_R[..., 0, :, :]
     out[..., 1:, :, :] = np.swapaxes(world_R[..., PARENTS[1:], :, :], -1, -2) @ world_R[..., 1:, :, :]
-    return out
-
-
-def world_from_local(local_R: np.ndarray) -> np.ndarray:
-    """World rotation matrices from parent-local ones (..., J, 3, 3) (loop over joints)."""
-    out = np.empty_like(local_R)
-    out[..., 0, :, :] = local_R[..., 0, :, :]
-    for j in range(1, local_R.shape[-3]):
-        out[..., j, :, :] = out[..., PARENTS[j], :, :] @ local_R[..., j, :, :]
     return out

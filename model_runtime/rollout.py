@@ -7,7 +7,7 @@ rotation matrices, Hips positions, smoothed contacts and roots of frames 1..K.
 
 Per step, in the order of docs/features.md §Runtime loop: shift the root buffer, blend the path in with tau,
 encode, run, shift the past contacts/phases, lambda, decode + blend root, future keys and
-pose (ego / goal in world space), contacts, phases, buffer interpolation. The pose is made
+pose (ego / goal in world space), contacts, phases. The pose is made
 self-consistent: joint rotations are the blended predicted ones (look rotations of the
 blended forward/up axes), the Hips position is the blended prediction smoothed with
 lerp(prev + v/30, p, w) (w = FillOptions.position_smoothing: 0.25, the reference 0.5), and
@@ -39,9 +39,6 @@ from .types import FillOptions
 
 DT = 1.0 / FPS
 PHASE_KEY_SAMPLES = tr.PIVOT + tr.KEY_STEP * np.arange(PAST_KEYS)       # 30, 35, ..., 60
-_PH_INNER = np.array([s for s in range(tr.PIVOT, tr.SAMPLES) if (s - tr.PIVOT) % tr.KEY_STEP])
-_PH_PREV = tr.PIVOT + tr.KEY_STEP * ((_PH_INNER - tr.PIVOT) // tr.KEY_STEP)
-_PH_W = ((_PH_INNER - tr.PIVOT) % tr.KEY_STEP / tr.KEY_STEP)[None, :, None]
 _ROOT_FWD = slice(1, 2)             # the forward row of a root (3, 3) = (pos, fwd, vel), a buffer sample (9,)
 _XZ = np.array([1.0, 0.0, 1.0])
 
@@ -161,7 +158,7 @@ class _Batch:
 
 
 def rollout(run, setups: list[GapSetup], options: FillOptions = FillOptions(), progress=None,
-            interpolate_phase: bool = False, phase_init=None) -> list[RolloutResult]:
+            phase_init=None) -> list[RolloutResult]:
     """Run every gap to its end. run: X (B, INPUT.size) float32 -> Y (B, OUTPUT.size).
 
     progress: optional callable(done_steps, total_steps), called after every step (also a step timing hook).
@@ -170,8 +167,8 @@ def rollout(run, setups: list[GapSetup], options: FillOptions = FillOptions(), p
     ``predict``): the phase buffer of the first step of every gap without ``phase_buffer`` is filled from its
     prediction instead of zeros.
 
-    interpolate_phase: also refill the phase samples between the future keys (docs/features.md §Buffer interpolation). They are never read:
-    the network sees only the 13 keys and only the pivot shifts into the past, so the default skips them.
+    The phase samples between the future keys are never refilled (docs/features.md §Buffer interpolation):
+    the network sees only the 13 keys and only the pivot shifts into the past, so they are never read.
     """
     if not setups:
         return []
@@ -187,7 +184,7 @@ def rollout(run, setups: list[GapSetup], options: FillOptions = FillOptions(), p
                 free = ~gaps.given[:m]
                 gaps.phases[:m][free] = buffer_from_keys(phase_init(X[free]))
                 writer.write_phase(m, gaps.phases[:m, tr.KEYS])
-            _advance(gaps, reader.load(run(X)), n, m, options, interpolate_phase)
+            _advance(gaps, reader.load(run(X)), n, m, options)
             if progress is not None:
                 progress(n + 1, gaps.K)
     results = [None] * gaps.B
@@ -224,7 +221,7 @@ def _blend(ego, goal, t, w, dirs: slice, out=None):
     return out
 
 
-def _advance(g: _Batch, Yz: np.ndarray, n: int, m: int, o: FillOptions, interpolate_phase: bool) -> None:
+def _advance(g: _Batch, Yz: np.ndarray, n: int, m: int, o: FillOptions) -> None:
     """From the outputs Yz (m, 1 + OUTPUT.size) of step n: frame n + 1 into the outputs, the buffers and the
     fed state of the m running gaps (docs/features.md §Runtime loop, steps 3-7)."""
     rb, lam, lam_w = g.traj[:m], g.lam[n, :m], g.lam_w[n, :m]
@@ -270,7 +267,3 @@ def _advance(g: _Batch, Yz: np.ndarray, n: int, m: int, o: FillOptions, interpol
     g.contacts[:m, -1] = c
     pred = Yz[:, YZ_PHASE].reshape(m, PAST_KEYS, PHASE_CHANNELS, 4)
     phase.update_samples(g.phases[:m, tr.PIVOT_KEYS], pred, DT, o.phase_stability)
-    if interpolate_phase:   # off by default: these samples never reach the network (see module doc)
-        a, b = g.phases[:m, _PH_PREV], g.phases[:m, _PH_PREV + tr.KEY_STEP]
-        ui, Ai, Fi = phase.interpolate(a[..., 0:2], b[..., 0:2], a[..., 2], b[..., 2], a[..., 3], b[..., 3], _PH_W)
-        g.phases[:m, _PH_INNER] = np.concatenate([ui, Ai[..., None], Fi[..., None]], axis=-1)

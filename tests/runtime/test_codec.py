@@ -10,6 +10,28 @@ RNG = np.random.default_rng(7)
 J = SKELETON.n_joints
 
 
+def yaw_from_local(f: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Yaw-frame vectors v (..., 3) with forward f (..., 3) to world: the inverse of kinematics.yaw_to_local."""
+    fx, fz = f[..., 0:1], f[..., 2:3]
+    vx, vy, vz = v[..., 0:1], v[..., 1:2], v[..., 2:3]
+    return np.concatenate([fz * vx + fx * vz, vy, fz * vz - fx * vx], axis=-1)
+
+
+def forward_of(yaw_q: np.ndarray) -> np.ndarray:
+    """Yaw quaternions (..., 4) -> forward vectors (..., 3)."""
+    return kinematics.horizontal_unit(quat.rotate(yaw_q, np.broadcast_to([0.0, 0.0, 1.0], yaw_q.shape[:-1] + (3,))))
+
+
+def world_from_local(local_R: np.ndarray) -> np.ndarray:
+    """World rotation matrices from parent-local ones (..., J, 3, 3), joint by joint: the inverse of
+    kinematics.local_from_world."""
+    out = np.empty_like(local_R)
+    out[..., 0, :, :] = local_R[..., 0, :, :]
+    for j in range(1, local_R.shape[-3]):
+        out[..., j, :, :] = out[..., SKELETON.parents[j], :, :] @ local_R[..., j, :, :]
+    return out
+
+
 def _q(*shape):
     return quat.normalize(RNG.normal(size=shape + (4,)))
 
@@ -23,8 +45,8 @@ def test_yaw_frame_matches_quaternion_rotation():
     f, q = _yaw(5)
     v = RNG.normal(size=(5, 3))
     np.testing.assert_allclose(kinematics.yaw_to_local(f, v), quat.inv_rotate(q, v), atol=1e-12)
-    np.testing.assert_allclose(kinematics.yaw_from_local(f, v), quat.rotate(q, v), atol=1e-12)
-    np.testing.assert_allclose(kinematics.forward_of(q), f, atol=1e-12)
+    np.testing.assert_allclose(yaw_from_local(f, v), quat.rotate(q, v), atol=1e-12)
+    np.testing.assert_allclose(forward_of(q), f, atol=1e-12)
 
 
 def test_look_matrix_matches_from_xform_axes():
@@ -41,7 +63,7 @@ def test_fk_and_local_matrices_match_quat():
     R = quat.to_matrix(wr)
     np.testing.assert_allclose(kinematics.fk_positions(R, hips), wp, atol=1e-12)
     np.testing.assert_allclose(kinematics.local_from_world(R), quat.to_matrix(local), atol=1e-12)
-    np.testing.assert_allclose(kinematics.world_from_local(quat.to_matrix(local)), R, atol=1e-12)
+    np.testing.assert_allclose(world_from_local(quat.to_matrix(local)), R, atol=1e-12)
 
 
 def test_slerp_dir_is_spherical():
@@ -89,7 +111,7 @@ def test_decoders_match_features():
     for mine, key in zip(codec.decode_root(Y, ep, Me, gp, Mg), ("ego", "goal")):
         p, r, v = ref[key]
         np.testing.assert_allclose(mine[:, 0], p, atol=1e-6)
-        np.testing.assert_allclose(kinematics.horizontal_unit(mine[:, 1]), kinematics.forward_of(r), atol=1e-6)
+        np.testing.assert_allclose(kinematics.horizontal_unit(mine[:, 1]), forward_of(r), atol=1e-6)
         np.testing.assert_allclose(mine[:, 2], v, atol=1e-6)
     ref = features.decode_traj(Y, next_root_pos=npos, next_root_rot=nr, goal_pos=gp, goal_rot=gr)
     for mine, key in zip(codec.decode_traj(Y, npos, Mn, gp, Mg), ("ego", "goal")):

@@ -72,11 +72,13 @@ def test_lean_loop_equals_the_reference(model, walk_takes, key_request, name):
 @pytest.mark.needs_model
 def test_lean_loop_equals_the_reference_with_the_phase_initializer_and_phase_interpolation(model, walk_takes,
                                                                                            key_request):
+    """The lean loop never refills the phase samples between keys; the reference refills them here."""
     assert model.phase_init is not None, "the shipped model comes with its phase initializer"
     setups = _setups(model, _requests(walk_takes, key_request))
-    kw = dict(phase_init=model.phase_init.predict, interpolate_phase=True)
-    _assert_same(rollout(model.session.run, setups, FillOptions(), **kw),
-                 reference_rollout(model.session.run, setups, FillOptions(), **kw), SAME)
+    init = model.phase_init.predict
+    _assert_same(rollout(model.session.run, setups, FillOptions(), phase_init=init),
+                 reference_rollout(model.session.run, setups, FillOptions(), phase_init=init, interpolate_phase=True),
+                 SAME)
 
 
 @pytest.mark.needs_model

@@ -10,6 +10,7 @@ import pytest
 from model_runtime import blend, phase
 from model_runtime import trajectory as tr
 from model_runtime.types import FillOptions
+from tests.runtime import reference_rollout
 
 
 # ---------------------------------------- bi-directional lambda (docs/features.md §Bi-directional blend lambda)
@@ -62,7 +63,7 @@ def test_position_smoothing_is_half_way_between_integrated_and_predicted():
 def test_root_blend_lerps_positions_and_slerps_facing():
     ego = (np.array([[0.0, 0, 0]]), np.array([[0.0, 0, 1]]), np.array([[1.0, 0, 0]]))
     goal = (np.array([[2.0, 0, 0]]), np.array([[1.0, 0, 0]]), np.array([[0.0, 0, 1]]))
-    p, f, v = blend.blend_root(ego, goal, np.array([0.5]))
+    p, f, v = reference_rollout.blend_root(ego, goal, np.array([0.5]))
     np.testing.assert_allclose(p, [[1.0, 0, 0]])
     np.testing.assert_allclose(f, [[np.sqrt(0.5), 0, np.sqrt(0.5)]], atol=1e-12)
     np.testing.assert_allclose(v, [[0.5, 0, 0.5]])

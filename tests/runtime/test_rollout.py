@@ -13,6 +13,7 @@ from model_runtime.gapsetup import build_setup, validate
 from model_runtime.rollout import rollout
 from model_runtime.skeleton import SKELETON
 from model_runtime.types import FillOptions
+from tests.runtime.reference_rollout import rollout as reference_rollout
 
 BONE_LENGTHS = np.linalg.norm(SKELETON.offsets[1:], axis=-1)
 
@@ -199,13 +200,13 @@ def test_root_is_blended_toward_the_goal_prediction_with_lambda(tiny, walk_takes
 
 
 def test_phase_samples_between_future_keys_never_reach_the_network(tiny, walk_takes, key_request):
-    """Why the loop may skip refilling them (docs/features.md §Buffer interpolation): with and without, every
-    input and output is the same."""
+    """Why the loop skips refilling them (docs/features.md §Buffer interpolation): the reference loop, which
+    can refill them, feeds the network the same inputs and gives the same outputs with and without."""
     req = key_request(walk_takes[0], 40, 45)
     runs = []
     for flag in (False, True):
         rec = Recorder(tiny.session.run)
-        runs.append((rollout(rec, [_setup(tiny, req)], interpolate_phase=flag)[0], rec))
+        runs.append((reference_rollout(rec, [_setup(tiny, req)], interpolate_phase=flag)[0], rec))
     (a, ra), (b, rb) = runs
     for xa, xb in zip(ra.X, rb.X):
         np.testing.assert_array_equal(xa, xb)
