@@ -1,4 +1,4 @@
-"""Fast runtime versions of ``features.encode_input`` and ``features.decode_*``.
+"""Fast runtime versions of ``features.encode_input`` and of the reference decoders (tests/reference_decoding.py).
 
 Same layouts and the same numbers as :mod:`.features` (tests/runtime/test_codec.py
 proves it), built for the per-step hot path: yaw frames are matrices ``M (B, 3, 3)``

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from model_runtime import features as FT, motion, quat
-from training import bvh
 from model_runtime.skeleton import SKELETON
+from tests import reference_decoding
+from training import bvh
 from training.prepare import load_prepared, prepare_take
 from training.samples import SampleBank, SampleConfig
 
@@ -70,7 +71,7 @@ def test_decoding_the_encoded_truth_gives_the_next_pose_and_roots(bank, drawn):
     G = dict(goal_pos=A["root_pos"][fg], goal_rot=A["root_rot"][fg])
     N_p, N_r, N_v = A["root_pos"][fn], A["root_rot"][fn], A["root_vel"][fn]
 
-    roots = FT.decode_root(Y, **E, **G)
+    roots = reference_decoding.decode_root(Y, **E, **G)
     for key in ("ego", "goal"):
         p, r, v = roots[key]
         np.testing.assert_allclose(p, N_p, atol=TOL)
@@ -81,7 +82,7 @@ def test_decoding_the_encoded_truth_gives_the_next_pose_and_roots(bank, drawn):
     fp = bank._root_pos(seq, keys)
     fflat = bank._frames(seq, keys)
     ff = quat.rotate(A["root_rot"][fflat], np.broadcast_to(FT.Z_AXIS, fp.shape))
-    traj = FT.decode_traj(Y, next_root_pos=N_p, next_root_rot=N_r, **G)
+    traj = reference_decoding.decode_traj(Y, next_root_pos=N_p, next_root_rot=N_r, **G)
     for key in ("ego", "goal"):
         p, d, v = traj[key]
         np.testing.assert_allclose(p, fp, atol=TOL)
@@ -89,7 +90,7 @@ def test_decoding_the_encoded_truth_gives_the_next_pose_and_roots(bank, drawn):
         np.testing.assert_allclose(v, A["root_vel"][fflat], atol=TOL)
 
     fwd, up = FT.axes(A["world_rot"][fn].astype(np.float64))
-    pose = FT.decode_pose(Y, next_root_pos=N_p, next_root_rot=N_r, goal_rot=G["goal_rot"],
+    pose = reference_decoding.decode_pose(Y, next_root_pos=N_p, next_root_rot=N_r, goal_rot=G["goal_rot"],
                           target_pos=A["world_pos"][fg])
     for key in ("ego", "goal"):
         p, f, u, v = pose[key]
@@ -97,7 +98,7 @@ def test_decoding_the_encoded_truth_gives_the_next_pose_and_roots(bank, drawn):
         np.testing.assert_allclose(f, fwd, atol=TOL)
         np.testing.assert_allclose(u, up, atol=TOL)
         np.testing.assert_allclose(v, A["world_vel"][fn], atol=TOL)
-    np.testing.assert_array_equal(FT.decode_contacts(Y), A["contacts"][fn])
+    np.testing.assert_array_equal(reference_decoding.decode_contacts(Y), A["contacts"][fn])
 
 
 def test_the_samples_are_not_trivial(bank, drawn):
