@@ -79,7 +79,7 @@ def pytest_terminal_summary(terminalreporter):
     for nodeid, reason in _bad_skips:
         tr.line(f"SKIPPED {nodeid}: {reason}")
     if not allowed:
-        tr.line("A skip usually hides a missing dependency: run `python3.11 tools/setup.py`, fix the test, "
+        tr.line("A skip usually hides a missing dependency: run `python3.11 tools/dev_env.py`, fix the test, "
                 "or mark it @pytest.mark.allow_skip(reason=...).")
 
 
@@ -107,7 +107,7 @@ def tiny_model_path(tmp_path_factory) -> Path:
     hidden 32, 4 experts, seed 0); it has learnt nothing."""
     python = _python_with_onnx()
     if python is None:
-        pytest.fail("making the tiny model needs the onnx package: run `python3.11 tools/setup.py`")
+        pytest.fail("making the tiny model needs the onnx package: run `python3.11 tools/dev_env.py`")
     out = tmp_path_factory.mktemp("models") / "tiny.onnx"
     proc = subprocess.run([python, str(_REPO / "tools" / "make_tiny_model.py"), "--out", str(out)],
                           capture_output=True, text=True)

@@ -19,7 +19,7 @@ an earlier one failed; the exit status is non-zero when any failed. The last
 line reads ``total: N passed, N failed, N skipped``, where a tier that failed
 without a failing test (timeout, crash, forbidden skip, no test) counts as one failure.
 
-Standard library only. Run ``python3.11 tools/setup.py`` first to make the venvs.
+Standard library only. Run ``python3.11 tools/dev_env.py`` first to make the venvs.
 """
 from __future__ import annotations
 
@@ -86,7 +86,7 @@ def counts(junit: Path) -> tuple[int, int, int] | None:
 def run_tier(tier: Tier, pytest_args: list[str], timeout: float) -> Result:
     print(f"\n===== tier {tier.name}: {tier.tests} with {tier.venv} =====", flush=True)
     if not tier.python.exists():
-        return Result(tier, False, f"{tier.venv} is missing: run python3.11 tools/setup.py")
+        return Result(tier, False, f"{tier.venv} is missing: run python3.11 tools/dev_env.py")
     with tempfile.TemporaryDirectory(prefix=f"phasebetween-{tier.name}-") as tmp:
         junit = Path(tmp) / "junit.xml"
         env = dict(os.environ, PHASEBETWEEN_TIER=tier.name, **tier.env)

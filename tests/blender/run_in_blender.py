@@ -10,7 +10,7 @@ the status of a ``--python`` script, and bpy 4.5 can hang at exit.
 
 A Blender binary's Python has no pytest. If it cannot import one, the driver
 borrows pytest (and only pytest and its own dependencies) from a repository
-venv made for the same Python version by ``python3.11 tools/setup.py``; it is
+venv made for the same Python version by ``python3.11 tools/dev_env.py``; it is
 looked up after Blender's own modules, so Blender's numpy stays in use.
 Set ``BLENDER_USER_RESOURCES`` to an empty folder to keep the run off your
 Blender configuration.
@@ -67,7 +67,7 @@ def ensure_pytest() -> None:
         raise SystemExit(
             "run_in_blender: this Blender's Python has no pytest and no repository venv for Python "
             f"{sys.version_info[0]}.{sys.version_info[1]} has one.\n"
-            "Run `python3.11 tools/setup.py` first, or install pytest into Blender's Python.")
+            "Run `python3.11 tools/dev_env.py` first, or install pytest into Blender's Python.")
     sys.meta_path.append(_BorrowPytest(candidates[0]))
 
 
