@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from training import bvh
 from model_runtime.skeleton import FPS, SKELETON
+from training import bvh
 
 from .data import Windows
 

@@ -13,12 +13,9 @@ import os
 import sys
 from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from evaluation.metrics import NormStats, compute_norm_stats  # noqa: E402
-from evaluation.data import take_from_bvh  # noqa: E402
-from evaluation.progress import Progress  # noqa: E402
+from evaluation.metrics import NormStats, compute_norm_stats
+from evaluation.data import take_from_bvh
+from evaluation.progress import Progress
 
 DEFAULT_PATH = Path(__file__).resolve().with_name("norm_stats.json")
 

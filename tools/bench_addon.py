@@ -24,13 +24,11 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
+import bpy
+import numpy as np
 
-import bpy  # noqa: E402
-import numpy as np  # noqa: E402
-
-import phasebetween_addon  # noqa: E402
-from phasebetween_addon import gaps, runtime_bridge  # noqa: E402
+import phasebetween_addon
+from phasebetween_addon import gaps, runtime_bridge
 
 GAP = 120
 

@@ -29,15 +29,12 @@ import time
 import numpy as np
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
-
-from model_runtime import GapRequest, Inbetweener, quat  # noqa: E402
-from model_runtime.features import INPUT  # noqa: E402
-from model_runtime.gapsetup import build_setup, validate  # noqa: E402
-from model_runtime.rollout import rollout  # noqa: E402
-from model_runtime.session import DEFAULT_THREADS  # noqa: E402
-from model_runtime.skeleton import SKELETON  # noqa: E402
+from model_runtime import GapRequest, Inbetweener, quat
+from model_runtime.features import INPUT
+from model_runtime.gapsetup import build_setup, validate
+from model_runtime.rollout import rollout
+from model_runtime.session import DEFAULT_THREADS
+from model_runtime.skeleton import SKELETON
 
 STEPS = 60
 

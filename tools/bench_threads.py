@@ -20,11 +20,8 @@ import time
 import numpy as np
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
-
-from model_runtime.features import INPUT  # noqa: E402
-from model_runtime.session import ModelSession  # noqa: E402
+from model_runtime.features import INPUT
+from model_runtime.session import ModelSession
 
 
 def _busy(stop):

@@ -223,7 +223,6 @@ def check_model(model: Path) -> None:
     if not model.is_file():
         raise BuildError(f"model file {model} does not exist: the model has not been trained/shipped yet; "
                          "pass --model PATH (e.g. one made by tools/make_tiny_model.py)")
-    sys.path.insert(0, str(REPO))
     from model_runtime.errors import PhaseBetweenError
     from model_runtime.session import ModelSession
 

@@ -16,10 +16,7 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
-
-from training.data_access import dataset_root, list_takes  # noqa: E402
+from training.data_access import dataset_root, list_takes
 
 FIXTURE_DIR = REPO / "tests" / "fixtures"
 

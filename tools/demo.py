@@ -18,10 +18,8 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
-
-import bpy  # noqa: E402
-import numpy as np  # noqa: E402
+import bpy
+import numpy as np
 
 SHIPPED_MODEL = REPO / "phasebetween_addon" / "models" / "phasebetween.onnx"
 

@@ -15,7 +15,10 @@ Each venv holds a stamp file with a hash of its requirement file(s) and its
 interpreter version; while the stamp matches, nothing is installed, so a
 second run takes well under a second. Otherwise ``pip install -r`` brings the
 venv to the pins (an existing venv is accepted: pip only adds what is missing
-or differs), ``pip check`` verifies it, and the stamp is written.
+or differs), ``pip check`` verifies it, and the stamp is written. Every run also
+checks that the venv's site-packages holds ``phasebetween-repo.pth``, the
+repository root as a relative path, so the repository's packages and ``tools``
+import from any script without sys.path edits (see pyproject.toml).
 
 Standard library only: this runs before any venv exists.
 """
@@ -36,6 +39,7 @@ PYTHON = (3, 11)
 STAMP_NAME = ".phasebetween-setup-stamp"
 STAMP_FORMAT = "1"
 """Bump to force every venv to be re-verified after a change to this script's install steps."""
+PTH_NAME = "phasebetween-repo.pth"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,6 +52,12 @@ class Env:
     @property
     def path(self) -> Path:
         return REPO / self.venv
+
+    @property
+    def site_packages(self) -> Path:
+        if os.name == "nt":
+            return self.path / "Lib" / "site-packages"
+        return self.path / "lib" / f"python{PYTHON[0]}.{PYTHON[1]}" / "site-packages"
 
     @property
     def python(self) -> Path:
@@ -114,6 +124,18 @@ def run(cmd: list[str]) -> None:
                          "setup: fix the error above and run the same command again.")
 
 
+def ensure_repo_path(env: Env) -> None:
+    """Put the repository root on the venv's import path: PTH_NAME in its site-packages holds the root as a
+    path relative to that folder, so the packages and ``tools`` import without sys.path edits, and a venv
+    reached through a link from another checkout resolves to that checkout."""
+    sp = env.site_packages
+    want = os.path.relpath(REPO, sp) + "\n"
+    pth = sp / PTH_NAME
+    if sp.is_dir() and (not pth.is_file() or pth.read_text() != want):
+        pth.write_text(want)
+        log(f"{env.venv}: the repository root is on its import path ({PTH_NAME})")
+
+
 def ensure(env: Env, force: bool = False) -> None:
     """Make ``env`` match its requirement file; cheap when its stamp is current."""
     t0 = time.monotonic()
@@ -125,6 +147,7 @@ def ensure(env: Env, force: bool = False) -> None:
         version = venv_python_version(env)
         if version is None:
             raise SystemExit(f"setup: {env.venv} was created but its python does not run")
+    ensure_repo_path(env)
     stamp_file = env.path / STAMP_NAME
     want = stamp_for(env, version)
     if not force and stamp_file.exists() and stamp_file.read_text().strip() == want:

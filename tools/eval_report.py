@@ -28,14 +28,11 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
-
-from tools import evaluate as ev, phase_ablation  # noqa: E402
-from evaluation import (data, gap_report, gaps, int8_report, methods, plots, report, scoring,  # noqa: E402
+from tools import evaluate as ev, phase_ablation
+from evaluation import (data, gap_report, gaps, int8_report, methods, plots, report, scoring,
                               style, whole_take)
-from evaluation.normalisation import load_norm_stats, validation_folder, validation_names  # noqa: E402
-from evaluation.progress import Progress  # noqa: E402
+from evaluation.normalisation import load_norm_stats, validation_folder, validation_names
+from evaluation.progress import Progress
 
 DOCS = REPO / "docs"
 SUMMARY_START, SUMMARY_END = "<!-- SUMMARY:START -->", "<!-- SUMMARY:END -->"

@@ -38,12 +38,9 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
-
-from evaluation import data, dump, gaps, methods, phase_sources, scoring, whole_take  # noqa: E402
-from evaluation.normalisation import DEFAULT_PATH as NORM_STATS_PATH, load_norm_stats  # noqa: E402
-from evaluation.progress import Progress  # noqa: E402
+from evaluation import data, dump, gaps, methods, phase_sources, scoring, whole_take
+from evaluation.normalisation import DEFAULT_PATH as NORM_STATS_PATH, load_norm_stats
+from evaluation.progress import Progress
 
 DEFAULT_LENGTHS = (5, 15, 30, 45, 60, 90, 120)
 NO_PHASE_DEFAULT = REPO / "runs" / "moe_nophase" / "nophase.onnx"

@@ -27,11 +27,8 @@ import time
 import numpy as np
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
-
-from model_runtime import GapRequest, Inbetweener, quat  # noqa: E402
-from model_runtime.skeleton import SKELETON  # noqa: E402
+from model_runtime import GapRequest, Inbetweener, quat
+from model_runtime.skeleton import SKELETON
 
 MODELS = REPO / "phasebetween_addon" / "models"
 LENGTHS = (30, 60, 120)

@@ -23,11 +23,8 @@ import sys
 import numpy as np
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
-
-from model_runtime import contract, features  # noqa: E402
-from model_runtime.features import INPUT, OUTPUT  # noqa: E402
+from model_runtime import contract, features
+from model_runtime.features import INPUT, OUTPUT
 
 OPSET = 17
 

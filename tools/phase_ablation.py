@@ -25,9 +25,6 @@ import sys
 import time
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
-
 DEFAULT_JSON = REPO / "docs" / "phase_ablation.json"
 LENGTHS = (5, 30, 60, 120)
 METHODS = ("model_zero_phase", "model_phase_init", "oracle_phase", "interp")

@@ -13,10 +13,7 @@ import pathlib
 import sys
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
-
-from model_runtime import integrity  # noqa: E402
+from model_runtime import integrity
 
 DEFAULT_MODEL = REPO / "phasebetween_addon" / "models" / "phasebetween.onnx"
 

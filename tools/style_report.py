@@ -26,14 +26,11 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
-
-from model_runtime import Inbetweener  # noqa: E402
-from model_runtime.types import FillOptions  # noqa: E402
-from evaluation import data, plots, style  # noqa: E402
-from evaluation.normalisation import load_norm_stats, validation_folder, validation_names  # noqa: E402
-from training import style_recogniser  # noqa: E402
+from model_runtime import Inbetweener
+from model_runtime.types import FillOptions
+from evaluation import data, plots, style
+from evaluation.normalisation import load_norm_stats, validation_folder, validation_names
+from training import style_recogniser
 
 DOCS = REPO / "docs"
 START, END = style.SECTION_START, style.SECTION_END

@@ -10,9 +10,6 @@ import time
 import numpy as np
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
-
 RUNS = REPO / "runs"
 SPLIT_FILE = REPO / "training" / "validation_split.txt"
 

@@ -23,12 +23,10 @@ import time
 import numpy as np
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
-
-from model_runtime import motion  # noqa: E402
-from training import bvh  # noqa: E402
-from model_runtime.skeleton import SKELETON  # noqa: E402
-from model_runtime.styles import canonical_style  # noqa: E402
+from model_runtime import motion
+from model_runtime.skeleton import SKELETON
+from model_runtime.styles import canonical_style
+from training import bvh
 
 PREPARE_VERSION = 1
 

@@ -21,11 +21,8 @@ import time
 import numpy as np
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
-
-from training import style_recogniser as sr  # noqa: E402
-from training.common import prepared_dir, validation_names  # noqa: E402
+from training import style_recogniser as sr
+from training.common import prepared_dir, validation_names
 
 LENGTHS = (32, 122)
 """Shortest and longest training window (frames, both keys included)."""

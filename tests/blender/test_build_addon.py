@@ -53,8 +53,7 @@ def test_refuses_an_unknown_platform(tiny_model, tmp_path):
 
 
 def test_refuses_an_onnxruntime_without_a_wheel_for_the_oldest_macos(tmp_path):
-    sys.path.insert(0, str(REPO / "tools"))
-    import build_addon
+    from tools import build_addon
 
     # onnxruntime 1.32's only macOS wheel is macosx_14_0_arm64; Blender 4.5 / 5.0 still run on macOS 11
     with pytest.raises(build_addon.BuildError, match=r"no onnxruntime==1\.32\.0 wheel for macos-arm64 .*macOS 11\.0"):
@@ -65,8 +64,7 @@ def test_refuses_an_onnxruntime_without_a_wheel_for_the_oldest_macos(tmp_path):
 def test_the_blender_python_is_the_one_the_wheels_are_for():
     import bpy
 
-    sys.path.insert(0, str(REPO / "tools"))
-    import build_addon
+    from tools import build_addon
 
     blender = "{}.{}".format(*bpy.app.version[:2])
     assert build_addon.BLENDERS[blender] == "{}.{}".format(*sys.version_info[:2])
@@ -81,8 +79,7 @@ def test_refuses_a_model_that_does_not_fit(tmp_path):
 
 
 def test_zip_checks_catch_a_missing_wheel_and_a_bad_manifest(linux_zip, tmp_path):
-    sys.path.insert(0, str(REPO / "tools"))
-    import build_addon
+    from tools import build_addon
 
     broken = tmp_path / "broken.zip"
     with zipfile.ZipFile(linux_zip) as src, zipfile.ZipFile(broken, "w") as dst:
@@ -107,8 +104,7 @@ def test_the_oldest_os_of_the_targets_is_the_one_blender_is_built_for():
     import importlib.metadata
     import re
 
-    sys.path.insert(0, str(REPO / "tools"))
-    import build_addon
+    from tools import build_addon
 
     tag = next(line for line in importlib.metadata.distribution("bpy").read_text("WHEEL").splitlines()
                if line.startswith("Tag:")).split("-")[-1]

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from model_runtime import motion
-from training import bvh
 from model_runtime.skeleton import SKELETON, to_blender
+from training import bvh
 
 bpy = pytest.importorskip("bpy")
 

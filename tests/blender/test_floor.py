@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 from model_runtime import motion, quat
-from training import bvh
 from model_runtime.floor import STANCE_ANKLE_HEIGHT
 from model_runtime.skeleton import SKELETON
+from training import bvh
 from tests.blender import addon_helpers as h
 from tests.blender import floor_helpers as fh
 from tests.blender import rig_builders as rb

@@ -9,8 +9,8 @@ import pytest
 
 from model_runtime import motion, quat
 from model_runtime.retarget import STANCE_PITCH_DEG
-from training import bvh
 from model_runtime.skeleton import SKELETON, to_blender
+from training import bvh
 from tests.runtime.rig_fixtures import MIXAMO_TPOSE
 
 bpy = pytest.importorskip("bpy")

@@ -16,9 +16,6 @@ import numpy as np
 import pytest
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
-
 MODEL_ENV = "PHASEBETWEEN_TEST_MODEL"
 WALK_TAKES = 6
 

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from model_runtime import quat
-from training import bvh as bvh_io
 from model_runtime.skeleton import Y_UP_TO_Z_UP, to_blender
+from training import bvh as bvh_io
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 RIG_NAMES = Path(__file__).resolve().parent / "data" / "rig_names"

@@ -18,9 +18,9 @@ import pytest
 from packaging import tags
 from packaging.utils import parse_wheel_filename
 
+from tools import build_addon
+
 REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO / "tools"))
-import build_addon  # noqa: E402
 
 LEGACY_MANYLINUX = {"manylinux2014": 17, "manylinux2010": 12, "manylinux1": 5}
 

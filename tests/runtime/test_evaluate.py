@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from model_runtime import quat
-from training import bvh
 from model_runtime.inbetween import Inbetweener
+from training import bvh
 from evaluation.metrics import NormStats
 from model_runtime.skeleton import SKELETON
 from tools import evaluate as ev

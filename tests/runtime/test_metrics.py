@@ -9,8 +9,8 @@ import pytest
 
 from evaluation import baselines, metrics
 from model_runtime import motion, quat
-from training import bvh
 from model_runtime.skeleton import HIPS, SKELETON, TOE_JOINTS
+from training import bvh
 
 J = SKELETON.n_joints
 X, Y, Z = np.eye(3)

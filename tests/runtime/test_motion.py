@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from model_runtime import motion, quat
-from training import bvh
 from model_runtime.skeleton import SKELETON
+from training import bvh
 
 FIX = pathlib.Path(__file__).resolve().parents[1] / "fixtures"
 

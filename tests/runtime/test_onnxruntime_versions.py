@@ -21,9 +21,9 @@ import onnx.helper
 import onnxruntime
 import pytest
 
+from tools import build_addon
+
 REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO / "tools"))
-import build_addon  # noqa: E402
 
 MODELS = sorted((REPO / "phasebetween_addon" / "models").glob("*.onnx"))
 BUNDLED = sorted({t.onnxruntime for t in build_addon.TARGETS.values()} - {onnxruntime.__version__},

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from model_runtime import motion, quat, rigs
-from training import bvh
 from model_runtime.floor import STANCE_ANKLE_HEIGHT, STANCE_TOE_HEIGHT, foot_clearance, keys_floor
 from model_runtime.ik import reachable_targets
 from model_runtime.retarget import Retargeter, RigRest
 from model_runtime.rigs import RigGeometry
 from model_runtime.skeleton import SKELETON
+from training import bvh
 from tests.runtime.humanoid_rigs import humanoid
 from tests.runtime.rig_fixtures import FIXTURES, MIXAMO_TPOSE, make_rest
 

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from model_runtime import motion, quat, rigs
-from training import bvh
 from model_runtime.errors import InputError
 from model_runtime.retarget import STANCE_PITCH_DEG, Retargeter, RigRest
 from model_runtime.skeleton import SKELETON
+from training import bvh
 from tests.runtime.rig_fixtures import FIXTURES, MIXAMO_TPOSE, imported_bvh_rig, load_fixture, make_rest
 
 TAKES = ("walk.bvh", "run.bvh", "wave.bvh")   # real training takes

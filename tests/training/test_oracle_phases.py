@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from model_runtime import motion
-from training import bvh
 from model_runtime.inbetween import Inbetweener
+from training import bvh
 from evaluation import data, gaps, phase_sources, whole_take
 from training.pae import load_weights
 from training.train_pae import curves_of, take_phases

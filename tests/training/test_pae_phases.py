@@ -9,8 +9,8 @@ import pytest
 import torch
 
 from model_runtime import motion
-from training import bvh
 from model_runtime.skeleton import FPS, SKELETON
+from training import bvh
 from training.pae import PAE, PAEConfig, load_weights, save_weights
 from training.train_pae import curves_of, take_phases
 

@@ -10,9 +10,9 @@ import onnx
 import pytest
 
 from model_runtime import GapRequest, motion
-from training import bvh
 from model_runtime.inbetween import Inbetweener
 from model_runtime.session import ModelSession
+from training import bvh
 from training import quantize
 
 REPO = Path(__file__).resolve().parents[2]
