@@ -1,6 +1,7 @@
 """Offline training of PhaseBetween's model (torch): BVH -> dataset -> PAE -> phases -> MoE -> ONNX.
 
-Nothing outside ``training/`` and ``tools/`` imports this package; ``model_runtime``
-never does (tests/runtime/test_import_wall.py). ``training.data_access`` and
-``training.make_split`` need no torch.
+Only ``evaluation/``, ``tools/`` and the tests import this package; ``model_runtime``
+and the add-on never do, and it never imports ``evaluation`` (tests/runtime/test_import_wall.py).
+``training.bvh``, ``training.data_access``, ``training.make_split`` and ``training.style_recogniser``
+need no torch.
 """
