@@ -63,7 +63,7 @@ def markdown(whole: dict, info: dict | None = None) -> str:
               + "." if whole.get("seconds") is not None else "")
            + (f" **Quick look only: at most {whole['limit']} gaps per length.**" if whole.get("limit") else ""),
            "",
-           f"- **Joint error**: mean world-space joint position error over the generated frames, every gap.",
+           "- **Joint error**: mean world-space joint position error over the generated frames, every gap.",
            f"- Timing, on the *moving* gaps (the root, the Hips on the floor, travels at least {MOVING_M:g} m "
            "between the keys): **progress** is the root's displacement projected on the start → target line; "
            "**progress error** the largest |progress − capture progress| over the gap, as a share of the "

@@ -18,7 +18,8 @@ def markdown(gate: dict) -> str:
         f"({gate.get('int8_precision') or 'int8'}; {gate['sizes_mb']['int8']} MB against "
         f"{gate['sizes_mb']['fp32']} MB) and compares the two on the validation windows above, the runtime's "
         f"defaults, cold start and with history"
-        + (f" (runtime of commit {gate['commit']})" if gate.get("commit") else "") + f". It may ship only if every number below is at most {tol:.0f} % "
+        + (f" (runtime of commit {gate['commit']})" if gate.get("commit") else "")
+        + f". It may ship only if every number below is at most {tol:.0f} % "
         f"above float32. Verdict: **{'PASS' if gate['passes'] else 'FAIL'}**, so {shipped}."
         + (f" Quick look only: at most {gate['limit']} windows per length." if gate.get("limit") else ""), "",
         "| mode | frames | " + " | ".join(f"{NAMES[m]} fp32 / int8" for m in NAMES) + " |",

@@ -120,7 +120,9 @@ def run_model(inbetweener, w: Windows, setting: ModelSetting, on_frames=None, ch
     for c0 in range(0, len(reqs), chunk):
         part = reqs[c0:c0 + chunk]
 
-        def progress(steps_done, steps_total, _base=done, _n=len(part)):
+        n_part = len(part)
+
+        def progress(steps_done, steps_total, _base=done, _n=n_part):
             if on_frames is not None and steps_total:
                 on_frames(_base + int(_n * w.n * steps_done / steps_total))
 

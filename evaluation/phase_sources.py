@@ -9,8 +9,8 @@ of frames -30..+30 around each start key, or None for the runtime's default (all
 
 ``model`` is what ships (no given phases: zero, unless the runtime's phase initializer is switched on);
 ``model_phase_init`` and ``model_zero_phase`` switch the phase initializer (``model_runtime/phase_init.py``) on or
-off, ``model_one_scale`` has no timing candidates (``methods.RUNTIME_VARIANTS``); ``oracle_phase`` feeds the PAE phases of the capture
-itself (it sees up to 1 s past the start key, so it bounds what any phase initializer can
+off, ``model_one_scale`` has no timing candidates (``methods.RUNTIME_VARIANTS``); ``oracle_phase`` feeds the
+PAE phases of the capture itself (it sees up to 1 s past the start key, so it bounds what any phase initializer can
 gain; it never ships). A further source is one entry: ``PHASE_SOURCES["phase_init"] = fn``.
 """
 from __future__ import annotations

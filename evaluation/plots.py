@@ -57,7 +57,7 @@ def metric_curves(results: dict, path: str | os.PathLike, metrics, trained_max: 
     cols = 2
     rows = (len(metrics) + cols - 1) // cols
     fig, axes = plt.subplots(rows, cols, figsize=(11, 3.2 * rows), squeeze=False)
-    for ax, metric in zip(axes.ravel(), metrics):
+    for ax, metric in zip(axes.ravel(), metrics, strict=False):
         for label, mode, method, colour, style in LINES:
             xs, ys = series(results, mode, method, metric)
             if xs:
@@ -75,7 +75,7 @@ def metric_curves(results: dict, path: str | os.PathLike, metrics, trained_max: 
         ax.axis("off")
     legend = {}
     for ax in axes.ravel():
-        for h, label in zip(*ax.get_legend_handles_labels()):
+        for h, label in zip(*ax.get_legend_handles_labels(), strict=False):
             legend.setdefault(label, h)
     fig.legend(list(legend.values()), list(legend), loc="lower center", ncol=5, fontsize=8, frameon=False)
     fig.tight_layout(rect=(0, 0.06, 1, 1))
@@ -116,7 +116,7 @@ def stick_strip(rows: list[tuple[str, np.ndarray, np.ndarray]], w: Windows, inde
     width = min(max(1.25 * (x1 - x0) + 1.0, 6.0), 18.0)   # about 2 m of height per 2.5 inch row, equal aspect
     fig, axes = plt.subplots(len(rows), 1, figsize=(width, 2.6 * len(rows) + 0.5), sharex=True, squeeze=False)
     cmap = plt.get_cmap("viridis")
-    for ax, (label, _, _), v in zip(axes[:, 0], rows, views):
+    for ax, (label, _, _), v in zip(axes[:, 0], rows, views, strict=False):
         for k, f in enumerate(frames):
             key = f in (START_KEY, w.target)
             colour = "black" if key else cmap((f - START_KEY) / (w.target - START_KEY))

@@ -79,7 +79,7 @@ def metric_table(results, metric) -> str:
         scores = [_score(v, metric, gt) if v is not None else math.inf for v in vals]
         best = min(scores) if scores else math.inf
         cells = [f"**{fmt(v, metric)}**" if v is not None and s == best else fmt(v, metric)
-                 for v, s in zip(vals, scores)]
+                 for v, s in zip(vals, scores, strict=False)]
         windows = results.get("history", {}).get("lengths", {}).get(str(n), {}).get("windows", 0)
         lines.append("| " + " | ".join([str(n), str(windows)] + cells + ([fmt(gt, metric)] if with_gt else [])) + " |")
     return "\n".join(lines)

@@ -18,6 +18,7 @@ from model_runtime import quat
 from model_runtime.skeleton import FPS, SKELETON
 
 from . import metrics
+from .metrics import NormStats
 from .data import CONTEXT, FUTURE, START_KEY, Take, Windows
 
 METRICS = ("L2P", "L2Q", "NPSS", "foot_skate", "aju", "end_pos_cm", "end_rot_deg")

@@ -282,8 +282,8 @@ def one_step(session, n: int = 12000, seed: int = 0, factors=(1.0, 2.0, 4.0)) ->
     res = {"samples": n, "bands": {}}
     for lo, hi in ONE_STEP_BANDS:
         m = (k >= lo) & (k <= hi)
-        err = lambda a: cm(a[m][:, pose], Y[m][:, pose])  # noqa: E731
-        moved = lambda a: cm(a[m][:, pose], out["own"][m][:, pose])  # noqa: E731
+        err = lambda a, m=m: cm(a[m][:, pose], Y[m][:, pose])  # noqa: E731
+        moved = lambda a, m=m: cm(a[m][:, pose], out["own"][m][:, pose])  # noqa: E731
         res["bands"][f"{lo}-{hi}"] = {"samples": int(m.sum()),
                                       **{name: {"error": err(o), "moved": moved(o)} for name, o in out.items()}}
     return res

@@ -29,7 +29,7 @@ from .kinematics import unit
 def block(layout, names: tuple[str, ...]) -> slice:
     """Slice covering adjacent slots ``names`` (in this order, all of the same count x width)."""
     slots = [layout.slot(n) for n in names]
-    for a, b in zip(names, names[1:]):
+    for a, b in zip(names, names[1:], strict=False):
         if layout.offset(b) != layout.offset(a) + layout.slot(a).size:
             raise ValueError(f"{layout.name}: slots {a} and {b} are not adjacent")
     if len({(s.count, s.width) for s in slots}) != 1:

@@ -178,7 +178,7 @@ def apply_foot_ik(local_rot, hips_pos, contacts, times, duration, root_fwd, fade
     L_knee = np.swapaxes(Ra2, -1, -2) @ Rb2
     L_foot = np.swapaxes(Rb2, -1, -2) @ Rc                          # keep the foot's world rotation
     out = np.array(local_rot, copy=True)
-    for col, L in zip(range(3), (L_hip, L_knee, L_foot)):
+    for col, L in zip(range(3), (L_hip, L_knee, L_foot), strict=False):
         q = quat.from_matrix(L)
         old = local_rot[:, chains[:, col]]
         q = np.where(np.sum(q * old, -1, keepdims=True) < 0, -q, q)

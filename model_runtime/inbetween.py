@@ -90,12 +90,12 @@ class Inbetweener:
         setups = [build_setup(stretched(clean[i], sc), self.styles, opts.style_gain) for i, sc in cand]
         init = self.phase_init.predict if (opts.phase_init and self.phase_init is not None) else None
         rolled = rollout(self.session.run, setups, opts, progress, phase_init=init)
-        bad = sorted({i for (i, _), r in zip(cand, rolled) if not r.finite})
+        bad = sorted({i for (i, _), r in zip(cand, rolled, strict=False) if not r.finite})
         if bad:
             raise InferenceError(f"the model produced invalid values (NaN/inf) for gap(s) {bad}; nothing was "
                                  "changed. Try keys closer together, a shorter gap or another style.")
         by_gap: dict[int, list] = {}
-        for (i, sc), r in zip(cand, rolled):
+        for (i, sc), r in zip(cand, rolled, strict=False):
             by_gap.setdefault(i, []).append(self._candidate(clean[i], sc, r))
         out = []
         for i, c in enumerate(clean):

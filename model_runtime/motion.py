@@ -78,8 +78,8 @@ def raw_facing(world_pos: np.ndarray) -> np.ndarray:
     docs/features.md §Character root and facing.
     """
     def across(pair):
-        l, r = pair
-        v = world_pos[:, l] - world_pos[:, r]
+        left, right = pair
+        v = world_pos[:, left] - world_pos[:, right]
         v[:, 1] = 0.0
         return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-8)
 

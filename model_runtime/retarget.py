@@ -282,7 +282,7 @@ def _leg_length(pos_of) -> float:
     lens = []
     for s in ("L", "R"):
         chain = ["Hips", f"UpperLeg_{s}", f"LowerLeg_{s}", f"Foot_{s}"]
-        lens.append(sum(np.linalg.norm(pos_of(b) - pos_of(a)) for a, b in zip(chain[:-1], chain[1:])))
+        lens.append(sum(np.linalg.norm(pos_of(b) - pos_of(a)) for a, b in zip(chain[:-1], chain[1:], strict=False)))
     return float(np.mean(lens))
 
 
@@ -315,10 +315,10 @@ class Retargeter:
         self._order = rest.order
         self._rest_rel = rest.rest_relative()
 
-        O = rest.object_matrix
-        self._O, self._O_inv = O, np.linalg.inv(O)
-        self._Q = orthonormal(O[:3, :3])                          # object rotation
-        rest_world = O @ rest.rest_matrices
+        W = rest.object_matrix
+        self._O, self._O_inv = W, np.linalg.inv(W)
+        self._Q = orthonormal(W[:3, :3])                          # object rotation
+        rest_world = W @ rest.rest_matrices
         U = self._Q @ orthonormal(rest.rest_matrices[:, :3, :3])   # (B,3,3) rest bone frames, Blender world
         heads = from_blender(rest_world[:, :3, 3])                 # (B,3) internal axes, world units
         axes = from_blender(np.einsum("bij,j->bi", U, [0.0, 1.0, 0.0]))  # head -> tail directions
@@ -345,7 +345,8 @@ class Retargeter:
             R = _snap_to_axes(R)
             return np.broadcast_to(R, (_J, 3, 3)).copy(), floor.StandingFit(1.0 / s, 0.0), "canonical_rest"
 
-        pos = lambda n: P[SKELETON.index(n)]
+        def pos(n):
+            return P[SKELETON.index(n)]
 
         top = next(j for j in SKELETON.indices(("Head", "Neck", "Chest", "Spine")) if j in P)
         up = _unit(P[top] - pos("Hips"))
@@ -422,7 +423,8 @@ class Retargeter:
         local_rot = np.asarray(local_rot, dtype=np.float64)
         hips_pos = np.asarray(hips_pos, dtype=np.float64)
         if local_rot.ndim != 3 or local_rot.shape[1:] != (_J, 4) or hips_pos.shape != (local_rot.shape[0], 3):
-            raise InputError(f"expected local_rot (F, {_J}, 4) and hips_pos (F, 3), got {local_rot.shape}, {hips_pos.shape}")
+            raise InputError(f"expected local_rot (F, {_J}, 4) and hips_pos (F, 3), "
+                             f"got {local_rot.shape}, {hips_pos.shape}")
         if not (np.isfinite(local_rot).all() and np.isfinite(hips_pos).all()):
             raise InputError("canonical pose contains NaN or infinite values")
         F, B = local_rot.shape[0], len(self.rest.bone_names)

@@ -188,7 +188,7 @@ def rollout(run, setups: list[GapSetup], options: FillOptions = FillOptions(), p
             if progress is not None:
                 progress(n + 1, gaps.K)
     results = [None] * gaps.B
-    for b, r in zip(order, gaps.results()):
+    for b, r in zip(order, gaps.results(), strict=False):
         results[b] = r
     return results
 

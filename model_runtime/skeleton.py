@@ -1,4 +1,5 @@
-"""The canonical skeleton: the 21 joints of the training data (the docs say 20; the BVH has 21 below the static joint_Root), as data.
+"""The canonical skeleton: the 21 joints of the training data (the docs say 20; the BVH has 21 below the static
+joint_Root), as data.
 
 Internal frame: right-handed, Y up, metres, 30 Hz, quaternions w-first.
 The rest pose of the training skeleton is not a T-pose: every bone offset lies

@@ -128,7 +128,8 @@ def evaluate_channels(fcurves: dict, rig: Rig, frames, skip_rotation=()) -> Chan
 
 def basis_matrices(rig: Rig, channels: Channels) -> np.ndarray:
     """Channels -> basis matrices (F, B, 4, 4); connected bones ignore their location, as in Blender."""
-    rot = np.stack([rig_math.rotation_matrix(r, m) for r, m in zip(channels.rotation, rig.rotation_modes)], 1)
+    rot = np.stack([rig_math.rotation_matrix(r, m)
+                    for r, m in zip(channels.rotation, rig.rotation_modes, strict=False)], 1)
     location = np.where(rig.connected[None, :, None], 0.0, channels.location)
     return rig_math.compose_basis(location, rot, channels.scale)
 

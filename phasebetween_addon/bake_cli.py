@@ -46,7 +46,8 @@ def build_parser(prog: str) -> argparse.ArgumentParser:
     p.add_argument("blend", nargs="?", help="the .blend to open (same as --input)")
     p.add_argument("--input", help="the .blend to open (needed with the bpy module; the blender binary opens its own)")
     p.add_argument("--object", required=True, help="name of the armature object")
-    p.add_argument("--frames", type=_frame_range, help="only the gaps lying within START-END (scene frames; default: every gap)")
+    p.add_argument("--frames", type=_frame_range,
+                   help="only the gaps lying within START-END (scene frames; default: every gap)")
     p.add_argument("--style", help="AUTO or a style id of the model (default: the object's setting or AUTO)")
     p.add_argument("--style-strength", type=_unit, metavar="S",
                    help="how much of the style is blended in, 0..1 (default: the object's setting or 1)")
@@ -55,7 +56,8 @@ def build_parser(prog: str) -> argparse.ArgumentParser:
     p.add_argument("--no-foot-ik", action="store_true", help="turn off the foot IK pass")
     p.add_argument("--sparse", action="store_true",
                    help="few Bezier keys per channel within the tolerances (default: the object's setting)")
-    p.add_argument("--model", help="ONNX model file (default: the add-on's Model File preference, else the shipped model)")
+    p.add_argument("--model",
+                   help="ONNX model file (default: the add-on's Model File preference, else the shipped model)")
     p.add_argument("--threads", type=int,
                    help=f"onnxruntime threads (default: the add-on's Threads preference, else {DEFAULT_THREADS})")
     p.add_argument("--output", required=True, help="where to save the result (.blend)")
@@ -89,7 +91,8 @@ def run(argv: list[str], prog: str = "bake") -> int:
         obj = bpy.data.objects.get(args.object)
         if obj is None:
             armatures = sorted(o.name for o in bpy.data.objects if o.type == "ARMATURE")
-            raise PhaseBetweenError(f"No object named {args.object!r}; armatures in the file: {', '.join(armatures) or 'none'}.")
+            raise PhaseBetweenError(f"No object named {args.object!r}; "
+                                    f"armatures in the file: {', '.join(armatures) or 'none'}.")
         scene = bpy.context.scene if obj.name in bpy.context.scene.objects else obj.users_scene[0]
         summary = pipeline.inbetween(obj, scene, _settings(obj, args), depsgraph=bpy.context.evaluated_depsgraph_get())
         os.makedirs(os.path.dirname(os.path.abspath(args.output)), exist_ok=True)

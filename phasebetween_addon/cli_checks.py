@@ -15,7 +15,8 @@ def check_output(path: str) -> str:
     """
     out = os.path.abspath(path)
     if os.path.isdir(out):
-        raise PhaseBetweenError(f"--output {path} is a folder: give a file name, e.g. {os.path.join(path, 'baked.blend')}.")
+        raise PhaseBetweenError(f"--output {path} is a folder: give a file name, "
+                                f"e.g. {os.path.join(path, 'baked.blend')}.")
     folder = os.path.dirname(out)
     while not os.path.exists(folder):
         folder = os.path.dirname(folder)

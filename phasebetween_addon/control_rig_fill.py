@@ -49,7 +49,9 @@ def carried_targets(obj, controls, names, targets):
     extra = list(dict.fromkeys((c.owner, c.carried_by) for c in controls if c.carried_by and c.owner not in index))
     if not extra:
         return tuple(names), targets
-    rest = lambda n: np.array(obj.data.bones[n].matrix_local, dtype=np.float64)
+    def rest(n):
+        return np.array(obj.data.bones[n].matrix_local, dtype=np.float64)
+
     more = [targets[:, index[by]] @ (np.linalg.inv(rest(by)) @ rest(owner)) for owner, by in extra]
     return tuple(names) + tuple(owner for owner, _ in extra), np.concatenate([targets, np.stack(more, 1)], 1)
 
@@ -180,7 +182,9 @@ def _follow_warning(obj, names, all_frames, all_targets) -> tuple[str, ...]:
     their own axis is Rigify's: it spreads forearm and thigh twist over the limb's segments)."""
     pose = rig_io.read_pose_matrices(obj, all_frames, names)
     dist = np.linalg.norm(pose[..., :3, 3] - all_targets[..., :3, 3], axis=-1)
-    y = lambda m: m[..., :3, 1] / np.maximum(np.linalg.norm(m[..., :3, 1], axis=-1, keepdims=True), 1e-12)
+    def y(m):
+        return m[..., :3, 1] / np.maximum(np.linalg.norm(m[..., :3, 1], axis=-1, keepdims=True), 1e-12)
+
     angle = np.degrees(np.arccos(np.clip(np.sum(y(pose) * y(all_targets), -1), -1.0, 1.0)))
     if dist.max() <= FOLLOW_POSITION and angle.max() <= FOLLOW_ANGLE_DEG:
         return ()
@@ -222,7 +226,7 @@ def inbetween(obj, scene, settings, channelbag, progress=None, depsgraph=None):
         requests = _requests(obj, retargeter, names, gap_list, fps, settings, path_world, first_key)
         results = model.fill(requests, fps, progress=progress)
         results = whole_frames.on_whole_frames(results, requests, gap_list, fps)   # keys on whole frames
-        for (a, b), controls, res in zip(gap_list, per_gap_controls, results):
+        for (a, b), controls, res in zip(gap_list, per_gap_controls, results, strict=False):
             frames = a + np.asarray(res.times_s, np.float64) * fps
             targets = retargeter.from_canonical(res.local_rot, res.hips_pos)
             basis = control_solver.solve(obj, scene, controls, frames, *carried_targets(obj, controls, names, targets))

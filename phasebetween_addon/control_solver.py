@@ -68,18 +68,18 @@ class _Posed:
         return self.buf.reshape(-1, 4, 4).transpose(0, 2, 1).astype(np.float64)   # memory is column-major
 
 
-def _full_step(C, O, T):
-    """The control C moved rigidly so that the bone at O lands on T (all (4, 4), armature space)."""
-    d = _rotation(T) @ _rotation(O).T
+def _full_step(C, B, T):
+    """The control C moved rigidly so that the bone at B lands on T (all (4, 4), armature space)."""
+    d = _rotation(T) @ _rotation(B).T
     out = C.copy()
     out[:3, :3] = d @ C[:3, :3]
-    out[:3, 3] = T[:3, 3] + d @ (C[:3, 3] - O[:3, 3])
+    out[:3, 3] = T[:3, 3] + d @ (C[:3, 3] - B[:3, 3])
     return out
 
 
-def _rotation_step(C, O, T):
+def _rotation_step(C, B, T):
     out = C.copy()
-    out[:3, :3] = _rotation(T) @ _rotation(O).T @ C[:3, :3]
+    out[:3, :3] = _rotation(T) @ _rotation(B).T @ C[:3, :3]
     return out
 
 
@@ -126,26 +126,26 @@ def _twisted_basis(pb, M, T, control, index, target_index) -> tuple[np.ndarray, 
     return basis @ turn, math.degrees(abs(angle))
 
 
-def _location_step(C, O, T):
-    """C moved so that the bone at O gets T's head."""
+def _location_step(C, B, T):
+    """C moved so that the bone at B gets T's head."""
     out = C.copy()
-    out[:3, 3] += T[:3, 3] - O[:3, 3]
+    out[:3, 3] += T[:3, 3] - B[:3, 3]
     return out
 
 
-def _twist_step(C, O, T):
-    """C turned about its own axis by the twist, about the bone's axis, that takes the bone at O onto T."""
-    axis = _unit(O[:3, 1])
-    angle = _twist_angle(_rotation(O), _rotation(T), axis)
+def _twist_step(C, B, T):
+    """C turned about its own axis by the twist, about the bone's axis, that takes the bone at B onto T."""
+    axis = _unit(B[:3, 1])
+    angle = _twist_angle(_rotation(B), _rotation(T), axis)
     own = _unit(C[:3, 1]) * (1.0 if np.dot(C[:3, 1], axis) >= 0 else -1.0)
     out = C.copy()
     out[:3, :3] = _axis_rotation(own, angle) @ C[:3, :3]
     return out
 
 
-def _aim_step(C, O, T):
-    """C turned about its head by the least rotation that takes the bone's head at O onto T's head."""
-    a, b = _unit(O[:3, 3] - C[:3, 3]), _unit(T[:3, 3] - C[:3, 3])
+def _aim_step(C, B, T):
+    """C turned about its head by the least rotation that takes the bone's head at B onto T's head."""
+    a, b = _unit(B[:3, 3] - C[:3, 3]), _unit(T[:3, 3] - C[:3, 3])
     axis = np.cross(a, b)
     s = float(np.linalg.norm(axis))
     out = C.copy()
@@ -158,21 +158,23 @@ def _step(control, M, T, index, target_index):
     C = M[index[control.name]]
     if control.mode == "swivel":
         return _pole_step(C, M, T, control, index, target_index)
-    O, G = M[index[control.owner]], T[target_index[control.owner]]
+    B, G = M[index[control.owner]], T[target_index[control.owner]]
     step = {"full": _full_step, "rotation": _rotation_step, "location": _location_step, "aim": _aim_step,
             "twist": _twist_step}[control.mode]
-    return step(C, O, G)
+    return step(C, B, G)
 
 
 def _set_basis(pbs, basis) -> None:
-    for pb, m in zip(pbs, basis):
+    for pb, m in zip(pbs, basis, strict=False):
         pb.matrix_basis = Matrix(m.tolist())
 
 
 def _followers(posed, pbs, layer) -> list[np.ndarray]:
     """Per control: indices of the bones that move rigidly with it (found by nudging it once)."""
     base = posed.read()
-    index_of = lambda pb: posed.index[pb.name]
+    def index_of(pb):
+        return posed.index[pb.name]
+
     nudge = Matrix.Translation((0.011, 0.013, 0.017)) @ Matrix.Rotation(0.05, 4, (0.48, 0.6, 0.64))
     out = []
     for pb in pbs:

@@ -151,7 +151,8 @@ def generated_keys(frames: np.ndarray, values: np.ndarray, template: dict) -> di
     """Keys (N,) at frames with values: LINEAR, VECTOR handles, type GENERATED, unselected."""
     n = len(frames)
     co = np.stack([frames, values], -1).astype(np.float32)
-    keys = {k: np.repeat(v[:1], n, axis=0) if len(v) else np.zeros((n,) + v.shape[1:], v.dtype) for k, v in template.items()}
+    keys = {k: np.repeat(v[:1], n, axis=0) if len(v) else np.zeros((n,) + v.shape[1:], v.dtype)
+            for k, v in template.items()}
     keys.update(co=co, handle_left=co.copy(), handle_right=co.copy())
     keys["handle_left_type"][:] = VECTOR
     keys["handle_right_type"][:] = VECTOR
@@ -177,7 +178,8 @@ def merge_gaps(keys: dict, gaps) -> dict:
     inside = np.zeros(len(x), bool)
     for start, end, *_ in gaps:
         inside |= (x > start + FRAME_EPS) & (x < end - FRAME_EPS)
-    generated = [generated_keys(np.asarray(f, np.float64), np.asarray(v, np.float64), keys) for _s, _e, f, v, _a, _b in gaps]
+    generated = [generated_keys(np.asarray(f, np.float64), np.asarray(v, np.float64), keys)
+                 for _s, _e, f, v, _a, _b in gaps]
     keys = _concat(_take(keys, ~inside), *generated)
     keys = _take(keys, np.argsort(keys["co"][:, 0], kind="stable"))
     for start, end, *_ in gaps:

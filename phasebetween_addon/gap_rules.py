@@ -21,7 +21,7 @@ LISTED = 4
 
 def all_gaps(user_keys: np.ndarray) -> list[tuple[float, float]]:
     """Every gap [(start, end), ...] between consecutive user keys (K,) sorted."""
-    return [(float(a), float(b)) for a, b in zip(user_keys[:-1], user_keys[1:])
+    return [(float(a), float(b)) for a, b in zip(user_keys[:-1], user_keys[1:], strict=False)
             if b - a >= MIN_GAP_FRAMES - FRAME_EPS]
 
 

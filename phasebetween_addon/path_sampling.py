@@ -20,7 +20,7 @@ CURVE_SAMPLES_PER_SEGMENT = 64
 
 def _bezier(spline, per_segment: int) -> np.ndarray:
     pts = list(spline.bezier_points)
-    pairs = list(zip(pts[:-1], pts[1:])) + ([(pts[-1], pts[0])] if spline.use_cyclic_u else [])
+    pairs = list(zip(pts[:-1], pts[1:], strict=False)) + ([(pts[-1], pts[0])] if spline.use_cyclic_u else [])
     if not pairs:
         raise InputError("The path curve needs at least two points.")
     P = np.array([[a.co, a.handle_right, b.handle_left, b.co] for a, b in pairs], np.float64)  # (S, 4, 3)
@@ -51,7 +51,8 @@ def curve_world_points(obj, depsgraph=None, per_segment: int = CURVE_SAMPLES_PER
     ``Retargeter.points_to_canonical`` and ``model_runtime.path.fit_path``.
     """
     if obj is None or obj.type != "CURVE" or not obj.data.splines:
-        raise InputError(f"Path '{getattr(obj, 'name', obj)}' is not a curve with a spline: pick a Bezier or NURBS curve.")
+        raise InputError(f"Path '{getattr(obj, 'name', obj)}' is not a curve with a spline: "
+                         "pick a Bezier or NURBS curve.")
     spline = obj.data.splines[0]
     if spline.type == "BEZIER":
         local = _bezier(spline, per_segment)
@@ -91,7 +92,7 @@ def gap_paths(polyline: np.ndarray, starts: np.ndarray, ends: np.ndarray, n: int
         near_start = np.linalg.norm(polyline[0, :2] - starts[0, :2]) <= np.linalg.norm(polyline[-1, :2] - starts[0, :2])
         return [path_fit.resample_path(polyline if near_start else polyline[::-1], n)]
     out = []
-    for start, end in zip(starts, ends):
+    for start, end in zip(starts, ends, strict=False):
         i = int(np.argmin(np.linalg.norm(polyline[:, :2] - start[:2], axis=-1)))
         j = int(np.argmin(np.linalg.norm(polyline[:, :2] - end[:2], axis=-1)))
         part = polyline[i:j + 1] if i <= j else polyline[j:i + 1][::-1]

@@ -63,7 +63,8 @@ def not_an_armature_message(obj) -> str | None:
     """Why ``obj`` cannot be in-betweened as an armature, or None when it is one."""
     if obj is not None and obj.type == "ARMATURE":
         return None
-    return "Select an armature: the active object is " + ("nothing." if obj is None else f"'{obj.name}' ({obj.type.lower()}).")
+    return ("Select an armature: the active object is "
+            + ("nothing." if obj is None else f"'{obj.name}' ({obj.type.lower()})."))
 
 
 def unavailable_message(obj) -> str | None:
@@ -106,7 +107,8 @@ def _existing_curves(fcurves, rig, channels):
 def _check_locked(fcurves, rig, channels):
     locked = sorted({name for name, fc in _existing_curves(fcurves, rig, channels) if fc.lock})
     if locked:
-        raise InputError("Locked F-curves on " + ", ".join(locked) + ": unlock them (Graph Editor, channel lock) first.")
+        raise InputError("Locked F-curves on " + ", ".join(locked)
+                         + ": unlock them (Graph Editor, channel lock) first.")
 
 
 def _warnings(fcurves, rig, channels, retargeter) -> tuple[str, ...]:
@@ -147,7 +149,7 @@ def _requests(fcurves, rig, retargeter, gap_list, fps, settings, path_world, fir
     if path_world is not None:
         paths = path_sampling.canonical_gap_paths(path_world, retargeter, hips_pos, PATH_SAMPLES)
     requests, at = [], len(key_frames)
-    for g, ((a, b), history) in enumerate(zip(gap_list, histories)):
+    for g, ((a, b), history) in enumerate(zip(gap_list, histories, strict=False)):
         hist_rot = hist_pos = None
         if history is not None:
             hist_rot, hist_pos = retargeter.to_canonical(pose[at:at + len(history)])   # each history unrolled alone
@@ -177,13 +179,14 @@ def _check_model_limits(model, gap_list, fps, style):
 
 
 def _solve_channels(fcurves, rig, retargeter, results, gap_list, fps):
-    """Generated canonical frames of all gaps -> per gap: frames (N,), basis rotations (N, B, 3, 3), locations (N, B, 3)."""
-    frames = [a + np.asarray(res.times_s, np.float64) * fps for (a, _b), res in zip(gap_list, results)]
+    """Generated canonical frames of all gaps -> per gap: frames (N,), basis rotations (N, B, 3, 3),
+    locations (N, B, 3)."""
+    frames = [a + np.asarray(res.times_s, np.float64) * fps for (a, _b), res in zip(gap_list, results, strict=False)]
     rot, loc = armature_io.channels_from_canonical(
         fcurves, rig, retargeter, np.concatenate(frames),
         np.concatenate([res.local_rot for res in results]), np.concatenate([res.hips_pos for res in results]))
     cuts = np.cumsum([0] + [len(f) for f in frames])
-    return [(f, rot[i:j], loc[i:j]) for f, i, j in zip(frames, cuts[:-1], cuts[1:])]
+    return [(f, rot[i:j], loc[i:j]) for f, i, j in zip(frames, cuts[:-1], cuts[1:], strict=False)]
 
 
 def _channel_updates(rig, channels, gap_list, solved, at_ends):
@@ -195,7 +198,7 @@ def _channel_updates(rig, channels, gap_list, solved, at_ends):
     for bone, prop, size in channels:
         ends = at_ends.location[:, bone] if prop == "location" else at_ends.rotation[bone]
         per_gap = []
-        for g, ((a, b), (frames, rot, loc)) in enumerate(zip(gap_list, solved)):
+        for g, ((a, b), (frames, rot, loc)) in enumerate(zip(gap_list, solved, strict=False)):
             before, after = ends[2 * g], ends[2 * g + 1]
             if prop == "location":
                 values = loc[:, bone]

@@ -14,7 +14,8 @@ class PHASEBETWEEN_AP_preferences(bpy.types.AddonPreferences):
         subtype="FILE_PATH", default="",
     )
     threads: bpy.props.IntProperty(
-        name="Threads", description="Threads the network runs on; 1 keeps Blender responsive and is fastest on most machines",
+        name="Threads",
+        description="Threads the network runs on; 1 keeps Blender responsive and is fastest on most machines",
         default=DEFAULT_THREADS, min=1, max=64,
     )
 

@@ -85,7 +85,7 @@ def apply_pose_matrices(obj, pose: np.ndarray, bone_names=None) -> None:
     """Set every bone's channels so the armature-space pose is ``pose`` (B, 4, 4); no keys are made."""
     rest = read_rig_rest(obj, bone_names, update=False)
     basis = retarget.basis_from_pose(rest, np.asarray(pose, dtype=np.float64)[None])[0]
-    for pb, m in zip(_bones_in_order(obj, bone_names), basis):
+    for pb, m in zip(_bones_in_order(obj, bone_names), basis, strict=False):
         pb.matrix_basis = Matrix(m.tolist())
     bpy.context.view_layer.update()
 

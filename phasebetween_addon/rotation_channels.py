@@ -20,7 +20,7 @@ from .runtime_bridge import InputError, quat
 
 def refuse_axis_angle(bone_names, modes) -> None:
     """Raise InputError for mapped bones in axis-angle mode (channels the add-on does not write)."""
-    bad = [n for n, m in zip(bone_names, modes) if m == "AXIS_ANGLE"]
+    bad = [n for n, m in zip(bone_names, modes, strict=False) if m == "AXIS_ANGLE"]
     if bad:
         raise InputError(
             "Axis-angle rotation is not supported: set the rotation mode of "

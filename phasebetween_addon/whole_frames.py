@@ -27,7 +27,7 @@ def on_whole_frames(results, requests, gap_list, fps: float) -> list:
     gap_list: [(start, end)] scene frames. Returns GapResults with times_s = (whole frame - start) / fps.
     """
     out = []
-    for res, req, (a, b) in zip(results, requests, gap_list):
+    for res, req, (a, b) in zip(results, requests, gap_list, strict=False):
         frames = inside(a, b)
         t_out = (frames - a) / fps
         given = a + np.asarray(res.times_s, np.float64) * fps

@@ -23,12 +23,13 @@ import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
 import bpy
 import numpy as np
 
 import phasebetween_addon
 from phasebetween_addon import gaps, runtime_bridge
+
+REPO = Path(__file__).resolve().parents[1]
 
 GAP = 120
 
@@ -72,7 +73,8 @@ def tiny_model(folder: str) -> str:
         if subprocess.run([python, str(REPO / "tools" / "make_tiny_model.py"), "--out", out],
                           capture_output=True).returncode == 0:
             return out
-    raise SystemExit("bench_addon: no shipped model and no interpreter with `onnx` to make a tiny one: pass --model PATH")
+    raise SystemExit("bench_addon: no shipped model and no interpreter with `onnx` to make a tiny one: "
+                     "pass --model PATH")
 
 
 def main() -> int:

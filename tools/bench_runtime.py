@@ -23,18 +23,18 @@ import json
 import os
 import pathlib
 import platform
-import sys
 import time
 
 import numpy as np
 
-REPO = pathlib.Path(__file__).resolve().parents[1]
 from model_runtime import GapRequest, Inbetweener, quat
 from model_runtime.features import INPUT
 from model_runtime.gapsetup import build_setup, validate
 from model_runtime.rollout import rollout
 from model_runtime.session import DEFAULT_THREADS
 from model_runtime.skeleton import SKELETON
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
 
 STEPS = 60
 
@@ -49,7 +49,7 @@ def _keys():
         if (d / "DONE").exists() and names:
             t = load_prepared(d, names[:1])[0]
             return t["std_local_rot"].astype(np.float64), t["std_world_pos"][:, 0].astype(np.float64), names[0]
-    except Exception:  # noqa: BLE001 - the benchmark also runs without the training cache
+    except Exception:
         pass
     F = 400
     rng = np.random.default_rng(0)

@@ -14,15 +14,14 @@ import json
 import multiprocessing as mp
 import os
 import pathlib
-import sys
 import time
 
 import numpy as np
 
-REPO = pathlib.Path(__file__).resolve().parents[1]
 from model_runtime.features import INPUT
 from model_runtime.session import ModelSession
 
+REPO = pathlib.Path(__file__).resolve().parents[1]
 
 def _busy(stop):
     while not stop.is_set():

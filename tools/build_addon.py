@@ -325,7 +325,8 @@ def stage(platform: str, model: Path, wheels: list[Path], stage_root: Path) -> P
     _copy_tree(ADDON, root, skip_top=("models",))
     _copy_tree(RUNTIME, root / "model_runtime")
     (root / "models").mkdir()
-    for src, name in zip(shipped_models(model), (MODEL_NAME, PHASE_INIT_NAME)):   # its phase initializer with it
+    # the model, and its phase initializer with it
+    for src, name in zip(shipped_models(model), (MODEL_NAME, PHASE_INIT_NAME), strict=False):
         shutil.copyfile(src, root / "models" / name)
     (root / "wheels").mkdir()
     for w in wheels:

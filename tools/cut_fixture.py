@@ -15,8 +15,9 @@ import re
 import sys
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
 from training.data_access import dataset_root, list_takes
+
+REPO = Path(__file__).resolve().parents[1]
 
 FIXTURE_DIR = REPO / "tests" / "fixtures"
 

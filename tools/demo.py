@@ -17,9 +17,10 @@ import os
 import sys
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
 import bpy
 import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
 
 SHIPPED_MODEL = REPO / "phasebetween_addon" / "models" / "phasebetween.onnx"
 
@@ -67,7 +68,7 @@ def draw(ob, keys: tuple[int, int], path: Path, n_frames: int = 9) -> None:
         x = segs[..., :2] @ axis + k * spacing
         z = segs[..., 2]
         key = f in keys
-        for (x0, x1), (z0, z1) in zip(x, z):
+        for (x0, x1), (z0, z1) in zip(x, z, strict=False):
             ax.plot([x0, x1], [z0, z1], color="black" if key else colours[k], lw=2.2 if key else 1.6)
         ax.text(x.mean(), -0.12, f"{'key ' if key else ''}{f}", ha="center", fontsize=8)
     ax.set_aspect("equal")

@@ -27,12 +27,13 @@ import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
 from tools import evaluate as ev, phase_ablation
 from evaluation import (data, gap_report, gaps, int8_report, methods, plots, report, scoring,
                               style, whole_take)
 from evaluation.normalisation import load_norm_stats, validation_folder, validation_names
 from evaluation.progress import Progress
+
+REPO = Path(__file__).resolve().parents[1]
 
 DOCS = REPO / "docs"
 SUMMARY_START, SUMMARY_END = "<!-- SUMMARY:START -->", "<!-- SUMMARY:END -->"
@@ -231,7 +232,7 @@ def main(argv=None) -> int:
         try:
             whole = run_whole_take(a)
         except (data.DataError, FileNotFoundError, ValueError) as e:
-            raise SystemExit(f"eval_report: {e}")
+            raise SystemExit(f"eval_report: {e}") from None
         if a.whole_take_json:
             a.whole_take_json.parent.mkdir(parents=True, exist_ok=True)
             a.whole_take_json.write_text(json.dumps(whole, indent=1) + "\n", encoding="utf-8")
@@ -245,7 +246,7 @@ def main(argv=None) -> int:
     try:
         results, info, _ = run(a, draw_strip=not a.add_to_json)
     except (data.DataError, FileNotFoundError, ValueError) as e:
-        raise SystemExit(f"eval_report: {e}")
+        raise SystemExit(f"eval_report: {e}") from None
     whole = None
     if a.add_to_json:
         saved = add_to_saved(json.loads(a.json.read_text(encoding="utf-8")), results, info)

@@ -37,10 +37,11 @@ import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
 from evaluation import data, dump, gaps, methods, phase_sources, scoring, whole_take
 from evaluation.normalisation import DEFAULT_PATH as NORM_STATS_PATH, load_norm_stats
 from evaluation.progress import Progress
+
+REPO = Path(__file__).resolve().parents[1]
 
 DEFAULT_LENGTHS = (5, 15, 30, 45, 60, 90, 120)
 NO_PHASE_DEFAULT = REPO / "runs" / "moe_nophase" / "nophase.onnx"
@@ -52,7 +53,8 @@ MODEL_METHODS = {  # JSON name -> (model key, bi-directional control, pure rollo
     "oracle_phase": ("main", True, False),
     "model_phase_init": ("main", True, False),   # with the phase initializer (methods.RUNTIME_VARIANTS)
     "model_zero_phase": ("main", True, False),   # zero starting phases (methods.RUNTIME_VARIANTS)
-    "model_one_scale": ("main", True, False),    # no timing candidates (methods.RUNTIME_VARIANTS)   # starting phases from phase_sources.PHASE_SOURCES (never ships)
+    "model_one_scale": ("main", True, False),    # no timing candidates (methods.RUNTIME_VARIANTS)
+    # starting phases from phase_sources.PHASE_SOURCES (never ships)
 }
 ALL_METHODS = ("model", "interp", "bezier", "model_no_bidir", "model_no_phase")
 """The default methods; ``model_pure`` (no landing correction, no foot IK) and ``oracle_phase`` run when asked for."""
@@ -117,7 +119,7 @@ def evaluate(takes, lengths, stats, models: dict, history: bool = True, method_n
                 base = done
                 prog.update(done, f"{name}, N={n}", force=True)
                 phases = phase_sources.PHASE_SOURCES.get(name, phase_sources.zero)(w, takes)
-                rot, hips = methods.run_model(models[key], w, setting, lambda f: prog.update(base + f),
+                rot, hips = methods.run_model(models[key], w, setting, lambda f, base=base: prog.update(base + f),
                                               initial_phases=phases)
                 done += len(w) * n
             else:
@@ -152,7 +154,7 @@ def parse_lengths(text: str) -> list[int]:
     try:
         lengths = [int(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise SystemExit(f"evaluate: --lengths must be comma-separated whole numbers of frames, got {text!r}")
+        raise SystemExit(f"evaluate: --lengths must be comma-separated whole numbers of frames, got {text!r}") from None
     if not lengths or min(lengths) < 1:
         raise SystemExit(f"evaluate: --lengths needs transition lengths of at least 1 frame, got {text!r}")
     return lengths
@@ -178,7 +180,7 @@ def load_models(model_path, no_phase_path, need_main: bool, need_no_phase: bool,
         if need_no_phase and no_phase_path is not None:
             models["no_phase"] = Inbetweener.load(no_phase_path, threads=threads)
     except PhaseBetweenError as e:
-        raise SystemExit(f"evaluate: {e}")
+        raise SystemExit(f"evaluate: {e}") from None
     return models
 
 
@@ -224,7 +226,7 @@ def main(argv=None) -> int:
         takes = data.load_takes(a.data)
         stats = load_norm_stats(a.norm_stats, a.quiet)
     except (data.DataError, FileNotFoundError, ValueError) as e:
-        raise SystemExit(f"evaluate: {e}")
+        raise SystemExit(f"evaluate: {e}") from None
     models = load_models(a.model, no_phase, any(MODEL_METHODS.get(m, ("",))[0] == "main" for m in chosen),
                          "model_no_phase" in chosen, a.threads)
     if not a.quiet:
@@ -259,7 +261,7 @@ def run_whole_take(takes, groups, lengths, model, chosen, limit, quiet: bool = F
     try:
         result = whole_take.evaluate(takes, groups, lengths, model, chosen, limit, prog)
     except RuntimeError as e:
-        raise SystemExit(f"evaluate: {e}")
+        raise SystemExit(f"evaluate: {e}") from None
     if progress is None:
         prog.finish()
     result["limit"] = limit
@@ -287,7 +289,7 @@ def main_whole_take(a) -> int:
     try:
         takes = data.load_takes(a.data)
     except data.DataError as e:
-        raise SystemExit(f"evaluate: {e}")
+        raise SystemExit(f"evaluate: {e}") from None
     groups = gaps.take_groups(a.data, takes)
     need_model = any(m not in whole_take.BASELINES for m in chosen)
     model = load_models(a.model, None, need_model, False, a.threads)["main"]

@@ -21,14 +21,14 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
-import sys
 import time
 
 import numpy as np
 
-REPO = pathlib.Path(__file__).resolve().parents[1]
 from model_runtime import GapRequest, Inbetweener, quat
 from model_runtime.skeleton import SKELETON
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
 
 MODELS = REPO / "phasebetween_addon" / "models"
 LENGTHS = (30, 60, 120)
@@ -91,7 +91,8 @@ def parity_and_drift(fp32: Inbetweener, int8: Inbetweener) -> dict:
     err = np.abs(y8 - y32) / y_std
     one = np.concatenate([int8.session.run(X[i:i + 1]) for i in range(0, min(len(X), 64))])
     fk = lambda r: quat.fk(r.local_rot, r.hips_pos, SKELETON.offsets, SKELETON.parents)[0]  # noqa: E731
-    d = np.stack([np.linalg.norm(fk(p) - fk(q), axis=-1).mean(-1) for p, q in zip(a, b)]) * 100  # (gaps, 119)
+    d = np.stack([np.linalg.norm(fk(p) - fk(q), axis=-1).mean(-1)
+                  for p, q in zip(a, b, strict=False)]) * 100  # (gaps, 119)
     return {"gaps": len(reqs), "steps": int(len(X)),
             "step_error_mean_std": float(err.mean()), "step_error_max_std": float(err.max()),
             "batched_vs_single_max": float(np.abs(one - y8[:len(one)]).max()),
@@ -147,7 +148,8 @@ def main(argv=None) -> int:
     print("| mode | frames | L2P fp32 / int8 | L2Q fp32 / int8 | foot skate fp32 / int8 |")
     print("|---|---|---|---|---|")
     print("\n".join(rows))
-    print(f"\nstep error (output std units): mean {par['step_error_mean_std']:.4f}, max {par['step_error_max_std']:.3f}; "
+    print(f"\nstep error (output std units): mean {par['step_error_mean_std']:.4f}, "
+          f"max {par['step_error_max_std']:.3f}; "
           f"batched vs one at a time: {par['batched_vs_single_max']:.2e}")
     print("rollout drift over 120 frames (cm, mean joint distance, mean / max over "
           f"{par['gaps']} gaps): " + ", ".join(f"frame {f} {v['mean']:.2f} / {v['max']:.2f}"

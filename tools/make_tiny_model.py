@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import argparse
 import pathlib
-import sys
 
 import numpy as np
 
-REPO = pathlib.Path(__file__).resolve().parents[1]
 from model_runtime import contract, features
 from model_runtime.features import INPUT, OUTPUT
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
 
 OPSET = 17
 
@@ -40,8 +40,8 @@ def _skip_and_bias() -> tuple[np.ndarray, np.ndarray]:
         di = range(ds.count) if dst_items is None else dst_items
         sc = range(ss.width) if src_cols is None else src_cols
         dc = range(ds.width) if dst_cols is None else dst_cols
-        for i, o in zip(si, di):
-            for c, d in zip(sc, dc):
+        for i, o in zip(si, di, strict=False):
+            for c, d in zip(sc, dc, strict=False):
                 P[INPUT.offset(src) + i * ss.width + c, OUTPUT.offset(dst) + o * ds.width + d] = 1.0
 
     def bias(dst: str, values):

@@ -29,11 +29,12 @@ import sys
 
 import numpy as np
 
-REPO = pathlib.Path(__file__).resolve().parents[1]
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
 
 RUNS = REPO / "runs"
 OUT = REPO / "docs" / "img"

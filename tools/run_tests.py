@@ -1,12 +1,14 @@
-"""Run PhaseBetween's test tiers, in order, each with its own interpreter, and report each.
+"""Run PhaseBetween's lint step and test tiers, in order, each with its own interpreter, and report each.
 
-    .venv/bin/python tools/run_tests.py                    # every tier
+    .venv/bin/python tools/run_tests.py                    # the lint step, then every tier
     .venv/bin/python tools/run_tests.py runtime blender    # some tiers
+    .venv/bin/python tools/run_tests.py lint               # only the lint step
     .venv/bin/python tools/run_tests.py training -- -k split -x   # pytest arguments after --
     .venv/bin/python tools/run_tests.py --list
 
-Tiers (see README.md):
+Steps (see README.md):
 
+    lint          ruff check .    .venv      ruff with pyproject.toml's rules; any finding fails the run
     runtime       tests/runtime   .venv      bpy and torch blocked by a meta-path finder
     training      tests/training  .venv      torch
     blender       tests/blender   .venv      bpy 5.0
@@ -51,7 +53,10 @@ class Tier:
         return REPO / self.venv / "bin" / "python"
 
 
+LINT = Tier("lint", ".venv", ".", {})
+"""Not a pytest tier: ``ruff check`` over the repository (its configuration is in pyproject.toml)."""
 TIERS = (
+    LINT,
     Tier("runtime", ".venv", "tests/runtime", {"PHASEBETWEEN_BLOCK_IMPORTS": "bpy,torch"}),
     Tier("training", ".venv", "tests/training", {}),
     Tier("blender", ".venv", "tests/blender", {"PHASEBETWEEN_EXPECT_BLENDER": "5.0"}),
@@ -83,10 +88,24 @@ def counts(junit: Path) -> tuple[int, int, int] | None:
     return tests - failed - skipped, failed, skipped
 
 
+def run_lint(tier: Tier, timeout: float) -> Result:
+    """``ruff check`` over the repository: ok only when it reports nothing."""
+    t0 = time.monotonic()
+    try:
+        rc = subprocess.call([str(tier.python), "-m", "ruff", "check", "--no-cache", tier.tests], cwd=REPO,
+                             timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return Result(tier, False, f"timed out after {timeout:.0f} s", seconds=time.monotonic() - t0)
+    why = {0: "ok", 1: "ruff found problems (see above; `ruff check --fix` fixes some)"}.get(rc, f"ruff exited {rc}")
+    return Result(tier, rc == 0, why, seconds=time.monotonic() - t0)
+
+
 def run_tier(tier: Tier, pytest_args: list[str], timeout: float) -> Result:
     print(f"\n===== tier {tier.name}: {tier.tests} with {tier.venv} =====", flush=True)
     if not tier.python.exists():
         return Result(tier, False, f"{tier.venv} is missing: run python3.11 tools/dev_env.py")
+    if tier is LINT:
+        return run_lint(tier, timeout)
     with tempfile.TemporaryDirectory(prefix=f"phasebetween-{tier.name}-") as tmp:
         junit = Path(tmp) / "junit.xml"
         env = dict(os.environ, PHASEBETWEEN_TIER=tier.name, **tier.env)

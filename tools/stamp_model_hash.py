@@ -12,8 +12,9 @@ import os
 import pathlib
 import sys
 
-REPO = pathlib.Path(__file__).resolve().parents[1]
 from model_runtime import integrity
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
 
 DEFAULT_MODEL = REPO / "phasebetween_addon" / "models" / "phasebetween.onnx"
 

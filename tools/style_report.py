@@ -25,12 +25,13 @@ import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
 from model_runtime import Inbetweener
 from model_runtime.types import FillOptions
 from evaluation import data, plots, style
 from evaluation.normalisation import load_norm_stats, validation_folder, validation_names
 from training import style_recogniser
+
+REPO = Path(__file__).resolve().parents[1]
 
 DOCS = REPO / "docs"
 START, END = style.SECTION_START, style.SECTION_END
@@ -68,7 +69,8 @@ def quality_table(res: dict) -> str:
     motion = all("foot_skate" in g for e in res["lengths"].values() for g in e["groups"].values())
     head = "| N | group | L2P own style | L2P Auto | L2Q own style | L2Q Auto |"
     lines = [head + (" foot skate capture / Auto / other styles (cm/frame) | AJU capture / Auto / other styles "
-                     "(deg/s) |" if motion else ""), "|---:|---|---:|---:|---:|---:|" + ("---:|---:|" if motion else "")]
+                     "(deg/s) |" if motion else ""),
+             "|---:|---|---:|---:|---:|---:|" + ("---:|---:|" if motion else "")]
     for n, e in res["lengths"].items():
         for name in GROUP_ORDER:
             g = e["groups"].get(name)
@@ -112,7 +114,7 @@ def confusion_table(m: list[list[int]], styles: list[str]) -> str:
     """Rows: true (or asked) style; columns: recognised; cells: share of the row (%), n per row."""
     short = [s[:6] for s in styles]
     lines = ["| true \\ recognised | " + " | ".join(short) + " | n |", "|---|" + "---:|" * (len(styles) + 1)]
-    for s, row in zip(styles, m):
+    for s, row in zip(styles, m, strict=False):
         total = sum(row)
         if not total:
             continue
@@ -293,7 +295,7 @@ def main(argv=None) -> int:
         try:
             res = run(a)
         except (data.DataError, FileNotFoundError, ValueError) as e:
-            raise SystemExit(f"style_report: {e}")
+            raise SystemExit(f"style_report: {e}") from None
         if a.one_step:
             return 0
         print(verdict(res))

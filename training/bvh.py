@@ -149,7 +149,7 @@ def read_bvh(path: str | os.PathLike) -> Bvh:
         if rot_order:
             q = quat.identity((n_frames,))
             axes = {"X": np.array([1.0, 0, 0]), "Y": np.array([0, 1.0, 0]), "Z": np.array([0, 0, 1.0])}
-            for ax, cc in zip(rot_order, rot_cols):
+            for ax, cc in zip(rot_order, rot_cols, strict=False):
                 q = quat.mul(q, quat.from_axis_angle(axes[ax], np.radians(data[:, cc])))
             local_rot[:, j] = q
     return Bvh(names, parents, offsets, channels, local_pos, local_rot, frame_time)

@@ -4,7 +4,6 @@ from __future__ import annotations
 import json
 import os
 import pathlib
-import sys
 import time
 
 import numpy as np

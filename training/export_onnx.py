@@ -1,6 +1,6 @@
 """Export a trained in-betweener checkpoint to ONNX with its contract, and check ORT-vs-torch parity.
 
-    python -m training.export_onnx                 # runs/moe/checkpoint.pt -> phasebetween_addon/models/phasebetween.onnx
+    python -m training.export_onnx   # runs/moe/checkpoint.pt -> phasebetween_addon/models/phasebetween.onnx
     python -m training.export_onnx [--run moe] [--out phasebetween_addon/models/phasebetween.onnx]
                                    [--metrics runs/moe/validation.json] [--checkpoint PATH]
 

@@ -1,7 +1,7 @@
 """Train the phase initializer: the phases of a gap's first step, predicted from what the runtime knows there.
 
     python -m training.phase_init --epochs 6 --samples 400000 --threads 2   # -> runs/phase_init/
-    python -m training.phase_init --export-only                             # -> phasebetween_addon/models/phase_init.onnx
+    python -m training.phase_init --export-only        # -> phasebetween_addon/models/phase_init.onnx
 
 The in-betweener's gating network reads the phase manifold (13 keys x 5 PAE
 channels around the fed frame).  At a gap's first step the runtime has no
@@ -123,7 +123,8 @@ def train(a, bank, vbank, rdir: pathlib.Path) -> PhaseInit:
     if ckpt.exists():
         st = torch.load(ckpt, weights_only=True)
         checked = recipe.check_resume(st, "phase_init", a, ckpt)
-        model.load_state_dict(st["model"]); opt.load_state_dict(st["opt"])
+        model.load_state_dict(st["model"])
+        opt.load_state_dict(st["opt"])
         epoch, history = st["epoch"], st["history"]
         torch.set_rng_state(st["torch_rng"])
         print(f"{rdir.name}: resumed at epoch {epoch}" + ("" if checked else " (its checkpoint records no recipe)"),

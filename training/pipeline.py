@@ -5,7 +5,8 @@ The recipe of each training stage is its file in ``training/recipes/`` (``pae``,
 file that differ from the script's defaults, plus the epochs and samples, which its options below
 override.
 
-    python -m training.pipeline                  # prepare -> PAE + phases -> MoE -> fine-tune -> ONNX -> phase initializer
+    python -m training.pipeline                  # prepare -> PAE + phases -> MoE -> fine-tune -> ONNX
+                                                 #   -> phase initializer
     python -m training.pipeline --ablation       # also the no-phase ablation at the same budget (runs/moe_nophase*)
     python -m training.pipeline --dry-run        # print the commands only
 

@@ -17,16 +17,16 @@ import json
 import multiprocessing as mp
 import os
 import pathlib
-import sys
 import time
 
 import numpy as np
 
-REPO = pathlib.Path(__file__).resolve().parents[1]
 from model_runtime import motion
 from model_runtime.skeleton import SKELETON
 from model_runtime.styles import canonical_style
 from training import bvh
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
 
 PREPARE_VERSION = 1
 

@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
-import sys
 
 import numpy as np
 
@@ -101,7 +100,8 @@ def quantize_model(src: pathlib.Path, out: pathlib.Path, layers=DEFAULT_LAYERS) 
         found.append(layer)
     missing = sorted(set(layers) - set(found))
     if missing:
-        raise ValueError(f"{src.name}: no expert layer {missing} (has {sorted(set(filter(None, map(_layer_of, m.graph.node))))})")
+        has = sorted(set(filter(None, map(_layer_of, m.graph.node))))
+        raise ValueError(f"{src.name}: no expert layer {missing} (has {has})")
     del m.graph.node[:]
     m.graph.node.extend(nodes)
     meta = {p.key: p.value for p in m.metadata_props}

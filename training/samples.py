@@ -45,7 +45,7 @@ class SampleBank:
         keys = ("world_pos", "world_rot", "world_vel", "root_pos", "root_rot", "root_vel", "contacts")
         cols = {k: [] for k in keys + ("phase",)}
         styles, lens = [], []
-        for t, ph in zip(takes, phases):
+        for t, ph in zip(takes, phases, strict=False):
             for p in ("std_", "mir_"):
                 for k in keys:
                     cols[k].append(t[p + k].astype(np.float32))
@@ -128,7 +128,6 @@ class SampleBank:
         phases start (keys before are zero; 0 = every key zero), -1 = real phases; default: as ``age``.
         """
         A = self.a
-        B = len(seq)
         base = self.starts[seq]
         fi, fn, fg = base + i, base + i + 1, base + i + k
         E_p, E_r = A["root_pos"][fi], A["root_rot"][fi]

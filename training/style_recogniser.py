@@ -88,7 +88,7 @@ class StyleRecogniser:
 
     def predict(self, local_rot: np.ndarray, hips_pos: np.ndarray, part: str) -> np.ndarray:
         """Windows (B, T, J, 4), (B, T, 3) of one part -> (B,) index into ``PARTS[part]`` of the style recognised."""
-        feats = np.stack([frame_features(q, p) for q, p in zip(local_rot, hips_pos)])
+        feats = np.stack([frame_features(q, p) for q, p in zip(local_rot, hips_pos, strict=False)])
         return np.argmax(self.logits(feats, part), axis=1)
 
     def predict_names(self, local_rot, hips_pos, part: str) -> list[str]:

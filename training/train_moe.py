@@ -1,7 +1,8 @@
 """Train the phase-manifold mixture-of-experts in-betweener.
 
     python -m training.train_moe --epochs 14 --samples 500000 --threads 2               # the shipped run (runs/moe)
-    python -m training.train_moe --epochs 14 --samples 500000 --threads 1 --zero-phase  # no-phase ablation (runs/moe_nophase)
+    python -m training.train_moe --epochs 14 --samples 500000 --threads 1 --zero-phase  # no-phase ablation
+                                                                                        # (runs/moe_nophase)
     python -m training.train_moe [--epochs 14] [--samples 500000] [--batch 512] [--lr 5e-4] [--seed 23456]
                                  [--experts 8] [--hidden 512] [--run NAME] [--stop-after N]
                                  [--fresh-share F] [--phaseless-history F] [--init-from MODEL]
@@ -176,7 +177,8 @@ def train(a, bank: SampleBank, vbank: SampleBank, rdir) -> dict:
     if ckpt.exists():
         st = torch.load(ckpt, weights_only=True)
         checked = recipe.check_resume(st, "train_moe", a, ckpt)
-        model.load_state_dict(st["model"]); opt.load_state_dict(st["opt"])
+        model.load_state_dict(st["model"])
+        opt.load_state_dict(st["opt"])
         epoch, history = st["epoch"], st["history"]
         base_info = st.get("base_info")
         if "torch_rng" in st:      # older checkpoints lack it: the run then continues with a fresh stream

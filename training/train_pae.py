@@ -73,7 +73,6 @@ def train(args, run_dir: pathlib.Path = RUN_DIR, prepared: pathlib.Path | None =
     train_takes, _ = split_takes([{"name": str(t["name"]), **t} for t in takes])
     curves = [curves_of(t, p, cfg) for t in train_takes for p in ("std_", "mir_")]
     lengths = np.array([len(c) for c in curves])
-    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
     flat = np.concatenate(curves)
     print(f"pae: {len(train_takes)} training takes, {len(flat)} frames (with mirrors)", flush=True)
 
@@ -85,7 +84,9 @@ def train(args, run_dir: pathlib.Path = RUN_DIR, prepared: pathlib.Path | None =
     if ckpt.exists():
         st = torch.load(ckpt, weights_only=True)
         checked = recipe.check_resume(st, "train_pae", args, ckpt)
-        model.load_state_dict(st["model"]); opt.load_state_dict(st["opt"]); sched.load_state_dict(st["sched"])
+        model.load_state_dict(st["model"])
+        opt.load_state_dict(st["opt"])
+        sched.load_state_dict(st["sched"])
         epoch, history = st["epoch"], st["history"]
         print(f"pae: resumed at epoch {epoch}" + ("" if checked else " (its checkpoint records no recipe)"),
               flush=True)
@@ -99,11 +100,14 @@ def train(args, run_dir: pathlib.Path = RUN_DIR, prepared: pathlib.Path | None =
         losses = []
         for s in range(steps_per_epoch):
             sl = slice(s * args.batch, (s + 1) * args.batch)
-            xb = np.stack([windows(curves[q], np.array([f]), cfg)[0] for q, f in zip(seq[sl], frame[sl])])
+            xb = np.stack([windows(curves[q], np.array([f]), cfg)[0] for q, f in zip(seq[sl], frame[sl], strict=False)])
             x = torch.from_numpy(xb)
             out, _ = model(x)
             loss = torch.mean((out - x) ** 2)
-            opt.zero_grad(); loss.backward(); opt.step(); sched.step()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            sched.step()
             losses.append(loss.item())
             prog.update(epoch * steps_per_epoch + s + 1, f"epoch {epoch + 1} loss {np.mean(losses[-50:]):.4f}")
         epoch += 1

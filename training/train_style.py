@@ -15,14 +15,14 @@ import argparse
 import json
 import os
 import pathlib
-import sys
 import time
 
 import numpy as np
 
-REPO = pathlib.Path(__file__).resolve().parents[1]
 from training import style_recogniser as sr
 from training.common import prepared_dir, validation_names
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
 
 LENGTHS = (32, 122)
 """Shortest and longest training window (frames, both keys included)."""

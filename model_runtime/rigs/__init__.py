@@ -170,5 +170,5 @@ def _fill_optional(preset_map: RigMap, found: StructureMatch) -> RigMap:
     return RigMap(preset_map.preset, bones)
 
 
-__all__ = ["RigMap", "RigPreset", "RigGeometry", "StructureMatch", "detect", "detect_structure", "STRUCTURE", "map_with_preset", "PRESETS", "PRESET_NAMES",
-           "REQUIRED_JOINTS", "OPTIONAL_JOINTS"]
+__all__ = ["RigMap", "RigPreset", "RigGeometry", "StructureMatch", "detect", "detect_structure", "STRUCTURE",
+           "map_with_preset", "PRESETS", "PRESET_NAMES", "REQUIRED_JOINTS", "OPTIONAL_JOINTS"]

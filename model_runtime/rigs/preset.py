@@ -46,7 +46,8 @@ class RigPreset:
                 if hit:
                     break
             else:
-                hit = next((lower[n.lower()] for n in names if n.lower() in lower and lower[n.lower()] not in used), None)
+                hit = next((lower[n.lower()] for n in names if n.lower() in lower and lower[n.lower()] not in used),
+                           None)
             if hit:
                 out[joint] = hit
                 used.add(hit)

@@ -259,8 +259,9 @@ def _arm_paths(t: _Tree, hips, spine, left):
             for sign in (1, -1):
                 reach = float(np.max(sign * lat))
                 if reach > 0.1 * t.height:
-                    key = lambda k, sign=sign: (round(float(np.max(sign * lateral(k))) / (0.02 * t.height)),
-                                                t.depth[k], t.name_rank(k))
+                    def key(k, sign=sign):
+                        return (round(float(np.max(sign * lateral(k))) / (0.02 * t.height)), t.depth[k],
+                                t.name_rank(k))
                     sides[sign].append((reach, s, t.follow(c, key)))
     if not sides[1] or not sides[-1]:
         return None
@@ -335,7 +336,7 @@ def detect_structure(geometry: RigGeometry) -> StructureMatch:
         notes.append("another pair of chains looks almost as much like legs")
     # facing from the toes (or the feet's own direction)
     fwd = np.zeros(3)
-    for upper, lower, foot, toes in legs:
+    for _upper, _lower, foot, toes in legs:
         tip = g.heads[toes] if toes is not None else g.tails[foot]
         fwd += _horizontal(tip - g.heads[foot], g.up)
     facing_conf = 1.0
@@ -362,7 +363,7 @@ def detect_structure(geometry: RigGeometry) -> StructureMatch:
             confidence[joint] = float(c)
 
     put("Hips", hips, conf)
-    for side, (upper, lower, foot, toes) in zip("LR", legs):
+    for side, (upper, lower, foot, toes) in zip("LR", legs, strict=False):
         side_conf = conf * facing_conf
         put(f"UpperLeg_{side}", upper, side_conf)
         put(f"LowerLeg_{side}", lower, side_conf)
@@ -375,7 +376,7 @@ def detect_structure(geometry: RigGeometry) -> StructureMatch:
         branch_idx = [spine.index(t.g.parents[p[0]]) for p in arms]
         chest_i = min(branch_idx)
         arm_height = float(np.mean([t.z[p[0]] for p in arms]))
-        for side, seg in zip("LR", arm_joints):
+        for side, seg in zip("LR", arm_joints, strict=False):
             if seg is None:
                 continue
             shoulder, upper, lower, hand = seg

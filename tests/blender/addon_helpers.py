@@ -54,7 +54,8 @@ def curve_keys(fc) -> dict:
     out = {}
     for a in ATTRS:
         width = 2 if a in ("co", "handle_left", "handle_right") else 1
-        dtype = bool if a.startswith("select") else (np.int32 if a.endswith("type") or a in ("interpolation", "easing") else np.float32)
+        integer = a.endswith("type") or a in ("interpolation", "easing")
+        dtype = bool if a.startswith("select") else (np.int32 if integer else np.float32)
         buf = np.empty(n * width, dtype)
         fc.keyframe_points.foreach_get(a, buf)
         out[a] = buf.reshape(n, width) if width == 2 else buf

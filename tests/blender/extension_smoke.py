@@ -42,7 +42,8 @@ def main(zip_path: str, bvh: str) -> int:
     print("result:", result, "hips keys:", len(fc.keyframe_points))
     bridge = sys.modules[module + ".runtime_bridge"]
     print("session threads:", bridge._cache["model"].session._sess.get_session_options().intra_op_num_threads)
-    print("runtime module:", bridge.retarget.__name__, "top-level model_runtime loaded:", "model_runtime" in sys.modules)
+    print("runtime module:", bridge.retarget.__name__,
+          "top-level model_runtime loaded:", "model_runtime" in sys.modules)
     # the bake command (what `blender -c phasebetween` runs) uses the preferences too: a model file and threads
     pref_model = os.path.abspath("preferred.onnx")
     shutil.copyfile(bridge._cache["key"][0], pref_model)

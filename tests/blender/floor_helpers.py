@@ -16,8 +16,9 @@ BOX = 0.025
 
 def skin_boxes(ob, hips, feet=()):
     """A mesh skinned to ``ob``: a box along each bone under ``hips`` (its own x/z axes, weight 1 to it), for each
-    (foot, toes) bone pair in ``feet`` (in place of their boxes and their children's), a flat sole from behind the heel to the toe tip lying on the rest
-    pose's floor (world z = 0 under the object), the heel half weighted to the foot, the front to the toes."""
+    (foot, toes) bone pair in ``feet`` (in place of their boxes and their children's), a flat sole from behind the heel
+    to the toe tip lying on the rest pose's floor (world z = 0 under the object), the heel half weighted to the foot,
+    the front to the toes."""
     verts, faces, groups = [], [], {}
 
     def box(corners, weights):

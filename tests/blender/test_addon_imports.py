@@ -23,7 +23,7 @@ def test_only_the_bridge_imports_the_runtime_and_nothing_looks_modules_up_by_str
     sources = sorted(ADDON.glob("*.py"))
     assert len(sources) > 20
     for path in sources:
-        for module, level, _names in _imports(path):
+        for module, _level, _names in _imports(path):
             assert module.split(".")[0] != "importlib", f"{path.name} imports importlib"
             if path.name != BRIDGE:
                 assert module.split(".")[0] != "model_runtime", f"{path.name} imports the runtime directly"

@@ -119,7 +119,9 @@ def _follow(ob, frames, names, targets):
 
     pose = rig_io.read_pose_matrices(ob, frames, names)
     dist, angle = control_solver.deform_errors(pose, targets)
-    y = lambda m: m[..., :3, 1] / np.linalg.norm(m[..., :3, 1], axis=-1, keepdims=True)
+    def y(m):
+        return m[..., :3, 1] / np.linalg.norm(m[..., :3, 1], axis=-1, keepdims=True)
+
     direction = np.degrees(np.arccos(np.clip(np.sum(y(pose) * y(targets), -1), -1.0, 1.0)))
     return dist, angle, direction
 

@@ -33,7 +33,7 @@ def test_runtime_quaternions_agree_with_mathutils():
     q = quat.normalize(rng.normal(size=(8, 4)))
     v = rng.normal(size=(8, 3))
     ours = quat.rotate(q, v)
-    theirs = np.array([tuple(mathutils.Quaternion(qi) @ mathutils.Vector(vi)) for qi, vi in zip(q, v)])
+    theirs = np.array([tuple(mathutils.Quaternion(qi) @ mathutils.Vector(vi)) for qi, vi in zip(q, v, strict=False)])
     np.testing.assert_allclose(ours, theirs, atol=1e-5)
 
 

@@ -31,7 +31,8 @@ def site_without_onnxruntime(tmp_path: Path) -> Path:
 @pytest.mark.allow_skip(reason="only the linux-x64 zip is built and installed by the tests")
 @pytest.mark.skipif(sys.platform != "linux", reason="the test installs the linux-x64 zip")
 def test_install_enable_and_inbetween_in_a_fresh_session(linux_zip, tmp_path):
-    env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "user"), PYTHONPATH=str(site_without_onnxruntime(tmp_path)))
+    env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "user"),
+               PYTHONPATH=str(site_without_onnxruntime(tmp_path)))
     proc = subprocess.run([sys.executable, "-S", str(HERE / "extension_smoke.py"), "--", str(linux_zip), str(FIXTURE)],
                           capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
     out = proc.stdout

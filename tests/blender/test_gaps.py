@@ -104,7 +104,7 @@ def test_close_user_keys_inside_the_selection_are_skipped(addon, model, tiny_mod
     assert [round(r.duration_s * fps) for r in requests] == [40, 58]  # 1-41 and 42-100; 41-42 is no gap
     x, kinds = frames_and_types(ob)
     np.testing.assert_array_equal(x, np.arange(1.0, 101.0))
-    assert [f for f, k in zip(x, kinds) if k != GENERATED] == [1.0, 41.0, 42.0, 100.0]
+    assert [f for f, k in zip(x, kinds, strict=False) if k != GENERATED] == [1.0, 41.0, 42.0, 100.0]
 
 
 def test_generated_keys_sit_on_whole_frames_between_sub_frame_keys(addon, model, tiny_model):

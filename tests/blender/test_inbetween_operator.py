@@ -63,7 +63,8 @@ def test_fills_selected_gap_on_every_mapped_channel(rig, model, tiny_model):
         x = keys["co"][:, 0]
         np.testing.assert_array_equal(x, np.concatenate([[1.0, 41.0], INSIDE, [81.0, 100.0]]))
         generated = (x > GAP[0]) & (x < GAP[1])
-        assert (keys["type"][generated] == bpy.types.Keyframe.bl_rna.properties["type"].enum_items["GENERATED"].value).all()
+        generated_type = bpy.types.Keyframe.bl_rna.properties["type"].enum_items["GENERATED"].value
+        assert (keys["type"][generated] == generated_type).all()
         assert not keys["select_control_point"][generated].any()
         old = before[(fc.data_path, fc.array_index)]
         np.testing.assert_array_equal(keys["co"][~generated], old["co"])  # end keys bit-identical
@@ -113,13 +114,15 @@ def test_every_rotation_mode_bakes_the_runtime_pose(addon, model, tiny_model, mo
     for pb in ob.pose.bones:
         if pb.name == "joint_Root":
             continue
-        vals = np.stack([[kp.co[1] for kp in h.channelbag(ob).fcurves.find(f'pose.bones["{pb.name}"].{prop}', index=i).keyframe_points]
+        curves = h.channelbag(ob).fcurves
+        vals = np.stack([[kp.co[1] for kp in curves.find(f'pose.bones["{pb.name}"].{prop}', index=i).keyframe_points]
                          for i in range(4 if mode == "QUATERNION" else 3)], -1)
         vals = vals[1:-1]  # the keys 41 .. 81 (the first and last keys are outside the gap)
         if mode == "QUATERNION":
             # continuous with both neighbouring keys; where the importer stored the two keys in opposite
             # hemispheres, one flip is unavoidable and sits between two (nearly) equal rotations
-            dots = np.sum(vals[1:] * vals[:-1], -1) / np.linalg.norm(vals[1:], axis=-1) / np.linalg.norm(vals[:-1], axis=-1)
+            dots = (np.sum(vals[1:] * vals[:-1], -1)
+                    / np.linalg.norm(vals[1:], axis=-1) / np.linalg.norm(vals[:-1], axis=-1))
             assert dots[0] > 0 and dots[-1] > 0, pb.name
             assert (dots < 0).sum() <= 1 and (np.abs(dots) > 0.99).all(), pb.name
         else:
@@ -138,7 +141,8 @@ def test_scene_frame_rates(rig, model, tiny_model, fps, fps_base):
     assert request.duration_s == pytest.approx((GAP[1] - GAP[0]) * fps_base / fps)
     assert len(results[0].times_s) == len(INSIDE)
     fc = h.channelbag(rig).fcurves.find('pose.bones["Hips"].rotation_euler', index=2)
-    np.testing.assert_array_equal([kp.co[0] for kp in fc.keyframe_points][1:-1], np.concatenate([[41.0], INSIDE, [81.0]]))
+    np.testing.assert_array_equal([kp.co[0] for kp in fc.keyframe_points][1:-1],
+                                  np.concatenate([[41.0], INSIDE, [81.0]]))
     assert_pose_matches_runtime(rig, calls)
 
 
@@ -198,7 +202,8 @@ def test_curves_without_keys_at_the_gap_ends_are_split_exactly(addon, model, tin
         assert fc is not None and fc.group.name == "Spine"
         x = [kp.co[0] for kp in fc.keyframe_points]
         assert x == [41.0, *INSIDE.tolist(), 81.0]
-        assert fc.evaluate(0.0) == pytest.approx(spine_static[i]) and fc.evaluate(120.0) == pytest.approx(spine_static[i])
+        assert fc.evaluate(0.0) == pytest.approx(spine_static[i])
+        assert fc.evaluate(120.0) == pytest.approx(spine_static[i])
         assert len(cb.fcurves.find('pose.bones["Head"].rotation_euler', index=i).keyframe_points) == 2 + 2 + len(INSIDE)
 
 
@@ -213,7 +218,8 @@ def test_quaternion_keys_stay_in_the_neighbours_hemisphere(addon, model, tiny_mo
         fc.update()
     h.select_keys(ob, GAP)
     assert h.run_inbetween(ob, model_path=tiny_model) == {"FINISHED"}
-    q = np.stack([[kp.co[1] for kp in cb.fcurves.find('pose.bones["Hips"].rotation_quaternion', index=i).keyframe_points]
+    path = 'pose.bones["Hips"].rotation_quaternion'
+    q = np.stack([[kp.co[1] for kp in cb.fcurves.find(path, index=i).keyframe_points]
                   for i in range(4)], -1)[1:-1]  # keys 41 .. 81
     dots = np.sum(q[1:] * q[:-1], -1)
     assert dots[0] > 0 and dots[-1] > 0  # continuous with both neighbouring keys
@@ -231,7 +237,8 @@ def test_euler_keys_a_full_turn_apart_unwind_over_the_gap(addon, model, tiny_mod
     h.select_keys(ob, GAP)
     assert h.run_inbetween(ob, model_path=tiny_model) == {"FINISHED"}
     for i in range(3):
-        z = np.array([kp.co[1] for kp in cb.fcurves.find('pose.bones["Hips"].rotation_euler', index=i).keyframe_points])[1:-1]
+        z = np.array([kp.co[1] for kp in cb.fcurves.find('pose.bones["Hips"].rotation_euler', index=i).keyframe_points]
+                     )[1:-1]
         assert np.abs(np.diff(z)).max() < math.pi / 4
 
 

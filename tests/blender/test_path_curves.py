@@ -59,12 +59,12 @@ def _curve_object(name, kind, world_points, transform=CURVE_TRANSFORM):
     spline = data.splines.new(kind)
     if kind == "BEZIER":
         spline.bezier_points.add(len(local) - 1)
-        for bp, co in zip(spline.bezier_points, local):
+        for bp, co in zip(spline.bezier_points, local, strict=False):
             bp.co = co
             bp.handle_left_type = bp.handle_right_type = "AUTO"
     else:
         spline.points.add(len(local) - 1)
-        for p, co in zip(spline.points, local):
+        for p, co in zip(spline.points, local, strict=False):
             p.co = (*co, 1.0)
         spline.order_u = 4
         spline.use_endpoint_u = True

@@ -100,7 +100,7 @@ def test_panel_lists_every_joint_with_a_bone_search(mixamo):
     log = draw_rig_panel(mixamo)
     searches = [c for c in log if c[1] == "prop_search"]
     assert len(searches) == SKELETON.n_joints
-    for (_lay, _n, args, kwargs), joint in zip(searches, SKELETON.names):
+    for (_lay, _n, args, kwargs), joint in zip(searches, SKELETON.names, strict=False):
         item, prop, owner, collection = args
         assert (item.joint, prop, collection) == (joint, "bone", "bones") and owner == mixamo.data
         assert joint in kwargs["text"] and (("optional" in kwargs["text"]) == (joint not in REQUIRED_JOINTS))

@@ -14,7 +14,6 @@ from training import bvh
 from tests.runtime.rig_fixtures import MIXAMO_TPOSE
 
 bpy = pytest.importorskip("bpy")
-from mathutils import Vector  # noqa: E402  (only exists with bpy)
 
 from phasebetween_addon import path_sampling, rig_io  # noqa: E402
 from tests.blender.rig_builders import new_armature  # noqa: E402
@@ -142,7 +141,9 @@ def _check_stance_feet(ob, rt, heads, local, hips):
     errors = _direction_errors(rt, heads, local, hips)
     assert len(errors) == 16 and max(e for j, e in errors.items() if j not in FEET) < 0.01
     world = np.array(ob.matrix_world)
-    rest_head = lambda joint: (world @ np.array([*ob.data.bones[rt.rig_map.bones[joint]].head_local, 1.0]))[:3]
+    def rest_head(joint):
+        return (world @ np.array([*ob.data.bones[rt.rig_map.bones[joint]].head_local, 1.0]))[:3]
+
     up = rest_head("Head") - rest_head("Hips")
     up /= np.linalg.norm(up)
     for foot in FEET:
@@ -253,7 +254,7 @@ def test_curve_world_points(registered):
     sp = curve.splines.new("BEZIER")
     pts = [(0, 0, 0), (2, 0, 0), (2, 2, 1), (0, 3, 0)]
     sp.bezier_points.add(len(pts) - 1)
-    for bp, co in zip(sp.bezier_points, pts):
+    for bp, co in zip(sp.bezier_points, pts, strict=False):
         bp.co = co
         bp.handle_left_type = bp.handle_right_type = "AUTO"
     ob = bpy.data.objects.new("Path", curve)
@@ -269,7 +270,7 @@ def test_curve_world_points(registered):
     poly = bpy.data.curves.new("Poly", "CURVE")
     ps = poly.splines.new("POLY")
     ps.points.add(2)
-    for q, co in zip(ps.points, [(0, 0, 0, 1), (1, 0, 0, 1), (1, 1, 0, 1)]):
+    for q, co in zip(ps.points, [(0, 0, 0, 1), (1, 0, 0, 1), (1, 1, 0, 1)], strict=False):
         q.co = co
     pob = bpy.data.objects.new("Poly", poly)
     bpy.context.scene.collection.objects.link(pob)

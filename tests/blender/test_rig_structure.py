@@ -40,7 +40,7 @@ def _names(preset_map: dict, all_names, naming: str, seed: int = 5) -> dict:
     """Old bone name -> new name: the joints' bones as the naming spells them, other bones numbered or prefixed."""
     if naming == "numbered":
         rng = np.random.default_rng(seed)
-        return {n: f"bone_{k:03d}" for n, k in zip(all_names, rng.permutation(len(all_names)) + 1)}
+        return {n: f"bone_{k:03d}" for n, k in zip(all_names, rng.permutation(len(all_names)) + 1, strict=False)}
     spell = NAMINGS[naming]
     joint_of = {b: j for j, b in preset_map.items() if b}
     return {n: spell[joint_of[n]] if n in joint_of else f"x_{n.split(':')[-1]}" for n in all_names}

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import re
 
-import bpy
 
 SENTENCE_BREAK = re.compile(r"[.!?:;]\s+[A-Z]|[.!?]\s*$")
 

@@ -87,7 +87,7 @@ def test_panel_draws_settings_model_and_button(rig, model, tiny_model, monkeypat
     sparse_log = []
     panel.draw(types.SimpleNamespace(layout=Recorder(sparse_log)), bpy.context)
     assert [a[1] for n, a, kw in sparse_log if n == "prop"] == props + ["rotation_tolerance", "location_tolerance"]
-    for n, a, kw in log:
+    for n, a, _kw in log:
         if n == "prop":
             assert a[1] in a[0].bl_rna.properties
     ops = [a[0] for n, a, kw in log if n == "operator"]
@@ -140,7 +140,7 @@ def test_operator_uses_the_armature_settings(rig, model, tiny_model):
     curve_data = bpy.data.curves.new("Walkway", "CURVE")
     spline = curve_data.splines.new("BEZIER")
     spline.bezier_points.add(1)
-    for p, co in zip(spline.bezier_points, ((0.0, 5.0, 0.0), (0.0, 7.0, 0.0))):
+    for p, co in zip(spline.bezier_points, ((0.0, 5.0, 0.0), (0.0, 7.0, 0.0)), strict=False):
         p.co = co
         p.handle_left_type = p.handle_right_type = "AUTO"
     curve = bpy.data.objects.new("Walkway", curve_data)
@@ -215,7 +215,9 @@ def test_drawing_neither_loads_the_model_nor_detects_the_rig(rig, tiny_model, mo
     rig_io._detected.clear()
     original = operators.settings_for
     monkeypatch.setattr(operators, "settings_for", lambda obj, ctx, model_path="": original(obj, ctx, tiny_model))
-    labels = lambda log: [kw.get("text", "") for n, a, kw in log if n == "label"]
+    def labels(log):
+        return [kw.get("text", "") for n, _a, kw in log if n == "label"]
+
     log = []
     for _ in range(3):                                  # redraws ask once
         bpy.types.PHASEBETWEEN_PT_main.draw(types.SimpleNamespace(layout=Recorder(log)), bpy.context)

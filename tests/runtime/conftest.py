@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import os
 import pathlib
-import sys
 
 import numpy as np
 import pytest

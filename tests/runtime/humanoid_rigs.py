@@ -88,7 +88,7 @@ def humanoid(naming: str = "b_lr", leg_scale: float = 1.0, arm_down_deg: float =
     metres the Hips bone's head sits above the training skeleton's (above the hip joints, as in game rigs).
     """
     up, fwd = np.array([0.0, 0.0, 1.0]), np.array([0.0, -1.0, 0.0])
-    bones, joint_name = [], {}
+    bones = []
 
     def add(key, parent, head, tail):
         bones.append([key, parent, np.asarray(head, float), np.asarray(tail, float)])
@@ -170,7 +170,7 @@ def _rename(bones, naming, seed):
     joints = set(SKELETON.names)
     if naming == NUMBERED:
         numbers = rng.permutation(len(bones)) + 1
-        table = {b[0]: f"bone_{n:03d}" for b, n in zip(bones, numbers)}
+        table = {b[0]: f"bone_{n:03d}" for b, n in zip(bones, numbers, strict=False)}
     else:
         spell = NAMINGS[naming]
         table = {}

@@ -365,7 +365,7 @@ def rollout(run, setups, options=FillOptions(), progress=None, interpolate_phase
             if use_path:
                 blend_toward(rb, desired[:m, n + 1:n + 1 + SAMPLES - PIVOT], tau[:m])
             M_e, M_g = yaw_matrix(root_fwd[:m]), M_goal[:m]
-            encode = lambda ph: writer.encode(  # noqa: E731
+            encode = lambda ph, m=m, M_e=M_e, M_g=M_g, rb=rb, n=n: writer.encode(  # noqa: E731
                 m, root_pos=root_pos[:m], M_root=M_e, goal_pos=goal_pos[:m], M_goal=M_g,
                 traj=rb[:, ::KEY_STEP], time_to_target=T[:m] - n * DT, style=style[:m],
                 pos=pos[:m], R=R[:m], vel=vel[:m], target_pos=target_pos[:m], target_fwd=target_fwd[:m],

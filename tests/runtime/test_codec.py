@@ -109,17 +109,17 @@ def test_decoders_match_features():
     ep[:, 1] = gp[:, 1] = npos[:, 1] = 0.0          # root frames sit on the ground
     tp = RNG.normal(size=(B, J, 3))
     ref = reference_decoding.decode_root(Y, root_pos=ep, root_rot=er, goal_pos=gp, goal_rot=gr)
-    for mine, key in zip(codec.decode_root(Y, ep, Me, gp, Mg), ("ego", "goal")):
+    for mine, key in zip(codec.decode_root(Y, ep, Me, gp, Mg), ("ego", "goal"), strict=False):
         p, r, v = ref[key]
         np.testing.assert_allclose(mine[:, 0], p, atol=1e-6)
         np.testing.assert_allclose(kinematics.horizontal_unit(mine[:, 1]), forward_of(r), atol=1e-6)
         np.testing.assert_allclose(mine[:, 2], v, atol=1e-6)
     ref = reference_decoding.decode_traj(Y, next_root_pos=npos, next_root_rot=nr, goal_pos=gp, goal_rot=gr)
-    for mine, key in zip(codec.decode_traj(Y, npos, Mn, gp, Mg), ("ego", "goal")):
+    for mine, key in zip(codec.decode_traj(Y, npos, Mn, gp, Mg), ("ego", "goal"), strict=False):
         for i, b in enumerate(ref[key]):
             np.testing.assert_allclose(mine[:, :, i], b, atol=1e-6)
     ref = reference_decoding.decode_pose(Y, next_root_pos=npos, next_root_rot=nr, goal_rot=gr, target_pos=tp)
-    for mine, key in zip(codec.decode_pose(Y, npos, Mn, Mg, tp), ("ego", "goal")):
+    for mine, key in zip(codec.decode_pose(Y, npos, Mn, Mg, tp), ("ego", "goal"), strict=False):
         for i, b in enumerate(ref[key]):
             np.testing.assert_allclose(mine[:, i], b, atol=1e-6)
 

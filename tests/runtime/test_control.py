@@ -111,12 +111,13 @@ def test_tau_one_keeps_the_root_within_10cm_of_the_path(model, turn_takes, walk_
 def test_style_reaches_the_network_as_one_hot_scaled_by_strength_and_gain(tiny, walk_takes, key_request):
     one_hot, zeros = np.eye(len(tiny.styles))[2], np.zeros(len(tiny.styles))
     for style, strength, gain, want in (("AUTO", 1.0, 1.0, zeros), ("AUTO", 0.3, 4.0, zeros),
-                                        (tiny.styles[2], 1.0, 1.0, one_hot), (tiny.styles[2], 0.25, 1.0, 0.25 * one_hot),
+                                        (tiny.styles[2], 1.0, 1.0, one_hot),
+                                        (tiny.styles[2], 0.25, 1.0, 0.25 * one_hot),
                                         (tiny.styles[2], 0.5, 4.0, 2.0 * one_hot)):
         req = key_request(walk_takes[0], 40, 10, style=style, style_strength=strength)
         setup = build_setup(validate(req, 0, 30.0, tiny.styles, tiny.max_gap_s), tiny.styles, style_gain=gain)
         seen = []
-        rollout(lambda X: (seen.append(X.copy()), tiny.session.run(X))[1], [setup])
+        rollout(lambda X, seen=seen: (seen.append(X.copy()), tiny.session.run(X))[1], [setup])
         for X in seen:
             np.testing.assert_array_equal(INPUT.get(X, "style")[0, 0], want.astype(X.dtype))
 
@@ -131,7 +132,7 @@ def test_style_strength_zero_is_auto_and_one_the_default(tiny, walk_takes, key_r
     one = tiny.fill([dataclasses.replace(r, style=style, style_strength=1.0) for r in base], 30.0)
     gained = tiny.fill([dataclasses.replace(r, style=style, style_strength=0.0) for r in base], 30.0,
                        options=FillOptions(style_gain=4.0))
-    for a, z, f, o, gz in zip(auto, zero, full, one, gained):
+    for a, z, f, o, gz in zip(auto, zero, full, one, gained, strict=False):
         np.testing.assert_array_equal(z.local_rot, a.local_rot)
         np.testing.assert_array_equal(z.hips_pos, a.hips_pos)
         np.testing.assert_array_equal(gz.local_rot, a.local_rot)
@@ -158,7 +159,7 @@ def test_style_strength_blends_the_style_in_and_keeps_the_keys(model, walk_takes
     for style in ("elderly", "active"):
         half = model.fill([dataclasses.replace(r, style=style, style_strength=0.5) for r in base], 30.0)
         full = model.fill([dataclasses.replace(r, style=style) for r in base], 30.0)
-        for a, h_, f, req in zip(auto, half, full, base):
+        for a, h_, f, req in zip(auto, half, full, base, strict=False):
             d_half = np.mean(np.linalg.norm(_world(h_) - _world(a), axis=-1))
             d_full = np.mean(np.linalg.norm(_world(f) - _world(a), axis=-1))
             assert 0 < d_half < d_full, f"{style}: half {100 * d_half:.2f} cm, full {100 * d_full:.2f} cm from Auto"
@@ -189,8 +190,9 @@ def style_gaps(style_walk_takes, key_request):
 
 def _recognised(rec, results, gaps):
     """Style names the recogniser reads in each filled gap (with its two keys)."""
-    q = np.stack([np.concatenate([w[0][:1], r.local_rot, w[0][-1:]]) for r, (_, _, w) in zip(results, gaps)])
-    p = np.stack([np.concatenate([w[1][:1], r.hips_pos, w[1][-1:]]) for r, (_, _, w) in zip(results, gaps)])
+    pairs = list(zip(results, gaps, strict=False))
+    q = np.stack([np.concatenate([w[0][:1], r.local_rot, w[0][-1:]]) for r, (_, _, w) in pairs])
+    p = np.stack([np.concatenate([w[1][:1], r.hips_pos, w[1][-1:]]) for r, (_, _, w) in pairs])
     return rec.predict_names(q, p, "dataset-2")
 
 
@@ -204,7 +206,7 @@ def style_verdicts(model, style_gaps, key_residuals):
                                         "dataset-2")}
     for style in ("AUTO",) + PARTS["dataset-2"]:
         results = model.fill([dataclasses.replace(r, style=style) for _, r, _ in gaps], 30.0)
-        for res, (_, req, _) in zip(results, gaps):
+        for res, (_, req, _) in zip(results, gaps, strict=False):
             rot_end, pos_end, rot_start, pos_start = key_residuals(res, req)
             assert max(rot_end, rot_start) < 1e-6 and max(pos_end, pos_start) < 1e-9, style
         out[style] = _recognised(rec, results, gaps)
@@ -218,8 +220,8 @@ def test_the_recogniser_reads_the_captures_style_and_auto_keeps_it(style_gaps, s
     reads as the take's own style on at least half (issue target: >= 50 %)."""
     _, gaps = style_gaps
     own = [s for s, _, _ in gaps]
-    capture = np.mean([a == b for a, b in zip(style_verdicts["capture"], own)])
-    auto = np.mean([a == b for a, b in zip(style_verdicts["AUTO"], own)])
+    capture = np.mean([a == b for a, b in zip(style_verdicts["capture"], own, strict=False)])
+    auto = np.mean([a == b for a, b in zip(style_verdicts["AUTO"], own, strict=False)])
     print(f"\ncapture recognised {100 * capture:.0f} %, Auto as the take's own style {100 * auto:.0f} % "
           f"({len(gaps)} gaps)")
     assert capture >= 0.8

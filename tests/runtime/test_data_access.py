@@ -16,7 +16,8 @@ from training import data_access
 from training.data_access import Take, archive_path, dataset_root, list_takes
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
-CONTENTS = {"dataset-1": ["dataset-1_walk", "dataset-1_run"], "dataset-2": ["dataset-2_walk", "dataset-2_wave-right-hand"]}
+CONTENTS = {"dataset-1": ["dataset-1_walk", "dataset-1_run"],
+            "dataset-2": ["dataset-2_walk", "dataset-2_wave-right-hand"]}
 STYLES = {"dataset-1": ["dataset-1_normal", "dataset-1_sad"], "dataset-2": ["dataset-2_active", "dataset-2_normal"]}
 TAKES = {  # name -> (fixture, content index, style index)
     "dataset-1_run_sad_001": ("run.bvh", 1, 1),

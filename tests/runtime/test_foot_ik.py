@@ -96,7 +96,7 @@ def test_ik_keeps_keys_and_hips_and_changes_only_the_legs(tiny, walk_takes, key_
     off = tiny.fill([dataclasses.replace(r, foot_ik=False) for r in reqs], 30.0)
     legs = sorted({j for c in LEG_CHAINS for j in c})
     others = [j for j in range(SKELETON.n_joints) if j not in legs]
-    for r, a, b in zip(reqs, on, off):
+    for r, a, b in zip(reqs, on, off, strict=False):
         np.testing.assert_allclose(a.hips_pos, b.hips_pos)
         np.testing.assert_allclose(np.abs(np.sum(a.local_rot[:, others] * b.local_rot[:, others], -1)), 1.0,
                                    atol=1e-12)
@@ -107,7 +107,7 @@ def test_ik_keeps_keys_and_hips_and_changes_only_the_legs(tiny, walk_takes, key_
 def _skate(results, grounds):
     """Foot skate (cm/frame) of each result, judged against the floor of its real take (its lowest toe)."""
     out = []
-    for res, g in zip(results, grounds):
+    for res, g in zip(results, grounds, strict=False):
         wp = quat.fk(res.local_rot, res.hips_pos, SKELETON.offsets, SKELETON.parents)[0]
         out.append(foot_skate(wp, ground=g))
     return np.array(out)

@@ -64,7 +64,7 @@ def _gaps(takes, key_request, **kw):
 @pytest.mark.parametrize("foot_ik", [False, True])
 def test_validation_gaps_meet_both_keys_exactly(tiny, walk_takes, key_request, key_residuals, foot_ik):
     reqs = _gaps(walk_takes[:3], key_request, foot_ik=foot_ik)
-    for req, res in zip(reqs, tiny.fill(reqs, 30.0)):
+    for req, res in zip(reqs, tiny.fill(reqs, 30.0), strict=False):
         rot_end, pos_end, rot_start, pos_start = key_residuals(res, req)
         assert max(rot_end, rot_start) < 1e-6 and max(pos_end, pos_start) < 1e-9
 
@@ -90,7 +90,7 @@ def _key_gaps(model, varied_takes, walk_takes, key_request):
     takes = walk_takes[:3] + varied_takes
     gaps = [(t, s, L) for t in takes for s, L in GAPS if s + L < len(t["std_local_rot"])]
     reqs = [key_request(t, s, L) for t, s, L in gaps]
-    for req, res, (take, s, L) in zip(reqs, model.fill(reqs, 30.0), gaps):
+    for req, res, (take, s, L) in zip(reqs, model.fill(reqs, 30.0), gaps, strict=False):
         q = np.concatenate([quat.normalize(req.start_local_rot)[None], res.local_rot,
                             quat.normalize(req.target_local_rot)[None]])
         p = np.concatenate([req.start_hips_pos[None], res.hips_pos, req.target_hips_pos[None]])
@@ -108,7 +108,7 @@ def test_no_pop_at_either_key_on_validation_takes(model, varied_takes, walk_take
     for name, (ang, dist), (g_ang, g_dist) in _key_gaps(model, varied_takes, walk_takes, key_request):
         n += 2
         real_above += sum(_atypical_key_steps(g_ang, g_dist))
-        for which, bad in zip(("start", "target"), _atypical_key_steps(ang, dist)):
+        for which, bad in zip(("start", "target"), _atypical_key_steps(ang, dist), strict=False):
             if bad:
                 i = 0 if which == "start" else -1
                 above.append(f"{name} at the {which} key: {np.degrees(ang[i]):.2f} deg {100 * dist[i]:.1f} cm")

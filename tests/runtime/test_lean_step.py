@@ -40,7 +40,7 @@ def _setups(model, reqs):
 
 def _assert_same(got, want, atol):
     assert len(got) == len(want)
-    for g, w in zip(got, want):
+    for g, w in zip(got, want, strict=False):
         assert g.R.shape == w.R.shape and g.finite == w.finite
         for name in ("R", "hips", "contacts", "root_fwd", "root_pos"):
             np.testing.assert_allclose(getattr(g, name), getattr(w, name), atol=atol, rtol=0, err_msg=name)
@@ -85,7 +85,7 @@ def test_lean_loop_equals_the_reference_with_the_phase_initializer_and_phase_int
 def test_lean_loop_batched_equals_one_at_a_time(model, walk_takes, key_request):
     setups = _setups(model, _requests(walk_takes, key_request))
     together = rollout(model.session.run, setups)
-    for s, t in zip(setups, together):
+    for s, t in zip(setups, together, strict=False):
         alone, = rollout(model.session.run, [s])
         _assert_same([t], [alone], BATCHED)
 
@@ -96,9 +96,9 @@ def test_lean_loop_feeds_the_network_what_the_reference_feeds_it(tiny, walk_take
     seen = {}
     for name, loop in (("lean", rollout), ("reference", reference_rollout)):
         xs = seen[name] = []
-        loop(lambda X: (xs.append(X.copy()), tiny.session.run(X))[1], setups)
+        loop(lambda X, xs=xs: (xs.append(X.copy()), tiny.session.run(X))[1], setups)
     assert [x.shape for x in seen["lean"]] == [x.shape for x in seen["reference"]]
-    for a, b in zip(seen["lean"], seen["reference"]):
+    for a, b in zip(seen["lean"], seen["reference"], strict=False):
         np.testing.assert_allclose(a, b, atol=1e-5, rtol=0)
 
 
@@ -106,6 +106,6 @@ def test_rollout_does_not_change_its_setups(tiny, walk_takes, key_request):
     setups = _setups(tiny, _requests(walk_takes, key_request))
     before = [dataclasses.asdict(s) for s in setups]          # deep copies
     rollout(tiny.session.run, setups)
-    for s, b in zip(setups, before):
+    for s, b in zip(setups, before, strict=False):
         for k, v in dataclasses.asdict(s).items():
             np.testing.assert_array_equal(v, b[k], err_msg=k)

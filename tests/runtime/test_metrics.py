@@ -231,7 +231,8 @@ def test_npss_on_quaternions_flattens_joints():
     rng = np.random.default_rng(7)
     gt = rng.normal(size=(2, 30, J, 4))
     pred = gt + 0.1 * rng.normal(size=gt.shape)
-    assert metrics.npss(pred, gt) == pytest.approx(metrics.npss_features(pred.reshape(2, 30, -1), gt.reshape(2, 30, -1)))
+    want = metrics.npss_features(pred.reshape(2, 30, -1), gt.reshape(2, 30, -1))
+    assert metrics.npss(pred, gt) == pytest.approx(want)
     assert metrics.npss(pred[0], gt[0]) == pytest.approx(metrics.npss(pred[:1], gt[:1]))
     assert metrics.npss(pred, gt) > 0.0
     with pytest.raises(ValueError, match="shape"):

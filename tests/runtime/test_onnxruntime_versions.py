@@ -125,7 +125,7 @@ def test_the_bundled_onnxruntime_runs_the_shipped_models_like_the_dev_one(instal
         if meta.get(KEY_ROLE) == ROLE:
             here = {"P": PhaseInitializer(model, threads=1).predict(X)}
         else:
-            here = dict(zip("YG", ModelSession(model, threads=1).run_with_gating(X)))
+            here = dict(zip("YG", ModelSession(model, threads=1).run_with_gating(X), strict=False))
         for name, ours in here.items():
             theirs = np.load(tmp_path / f"{model.stem}.{name}.npy")
             assert theirs.shape == ours.shape and np.isfinite(theirs).all()

@@ -89,7 +89,8 @@ def test_round_trip_rig_canonical_rig(which, bvh_rig):
         rm = rigs.detect(rr.bone_names)
     else:
         obj = object_matrix(0.7, (3, -2, 0.5), 1.7, angle_x=0.2) if which == "tpose_moved" else None
-        rr, rm = tpose_rig(rolls_seed=1, obj=obj, drop=("Neck", "Shoulder_L", "Toes_R") if which == "tpose_partial" else ())
+        drop = ("Neck", "Shoulder_L", "Toes_R") if which == "tpose_partial" else ()
+        rr, rm = tpose_rig(rolls_seed=1, obj=obj, drop=drop)
     pose = random_pose(rr, rng)
     rt = Retargeter(rm, rr)
     local, hips = rt.to_canonical(pose)
@@ -186,16 +187,17 @@ def test_leg_twist_keeps_the_knee_hinge_sideways(walk):
     rt = Retargeter(rm, rr)
     pose = rt.from_canonical(m.local_rot, m.world_pos[:, 0])
     heads = _world_heads(rt, pose)
-    O = rr.object_matrix[:3, :3]
+    W = rr.object_matrix[:3, :3]
     for s in ("L", "R"):
         thigh, shin, foot = (rt.bone_of_joint[SKELETON.index(f"{n}_{s}")] for n in ("UpperLeg", "LowerLeg", "Foot"))
-        side_world_rest = O @ np.array([1.0, 0, 0])                           # the character's left at rest
-        side_local = rr.rest_matrices[thigh, :3, :3].T @ (O.T @ side_world_rest)
-        side_now = np.einsum("ij,fjk,k->fi", O, pose[:, thigh, :3, :3], side_local)
+        side_world_rest = W @ np.array([1.0, 0, 0])                           # the character's left at rest
+        side_local = rr.rest_matrices[thigh, :3, :3].T @ (W.T @ side_world_rest)
+        side_now = np.einsum("ij,fjk,k->fi", W, pose[:, thigh, :3, :3], side_local)
         a = heads[:, shin] - heads[:, thigh]
         b = heads[:, foot] - heads[:, shin]
         n = np.cross(a, b)
-        bent = np.linalg.norm(n, axis=-1) / np.linalg.norm(a, axis=-1) / np.linalg.norm(b, axis=-1) > np.sin(np.radians(20))
+        sine = np.linalg.norm(n, axis=-1) / np.linalg.norm(a, axis=-1) / np.linalg.norm(b, axis=-1)
+        bent = sine > np.sin(np.radians(20))
         assert bent.sum() > 10
         cos = np.abs(np.sum(n * side_now, -1)) / np.linalg.norm(n, axis=-1) / np.linalg.norm(side_now, axis=-1)
         assert np.median(cos[bent]) > 0.9, s
@@ -206,10 +208,10 @@ def test_object_transform_does_not_change_world_motion(walk):
     _, m = walk
     rr0, rm = tpose_rig(rolls_seed=6)
     rt0 = Retargeter(rm, rr0)
-    O = object_matrix(1.2, (4, -3, 0), 1.0)
-    # the second object holds the same rig placed identically in world space: armature data moved by O^-1
-    rest1 = np.linalg.inv(O) @ rr0.rest_matrices
-    rt1 = Retargeter(rm, RigRest(rr0.bone_names, rr0.parents, rest1, O))
+    W = object_matrix(1.2, (4, -3, 0), 1.0)
+    # the second object holds the same rig placed identically in world space: armature data moved by W^-1
+    rest1 = np.linalg.inv(W) @ rr0.rest_matrices
+    rt1 = Retargeter(rm, RigRest(rr0.bone_names, rr0.parents, rest1, W))
     p0 = rt0.from_canonical(m.local_rot, m.world_pos[:, 0])
     p1 = rt1.from_canonical(m.local_rot, m.world_pos[:, 0])
     assert np.abs(_world_heads(rt0, p0) - _world_heads(rt1, p1)).max() < 1e-9

@@ -23,7 +23,8 @@ NAME_PRESET_FITS = {"max_biped": "generic", "unity_humanoid": "generic"}
 """Namings the generic name preset already maps fully (the structure must agree with it)."""
 
 
-def geometry(bones, rotation=np.eye(3), up=(0.0, 0.0, 1.0)) -> RigGeometry:
+def geometry(bones, rotation=None, up=(0.0, 0.0, 1.0)) -> RigGeometry:
+    rotation = np.eye(3) if rotation is None else rotation
     names = [b[0] for b in bones]
     parents = [-1 if b[1] is None else names.index(b[1]) for b in bones]
     heads = np.array([b[2] for b in bones]) @ rotation.T
@@ -91,7 +92,8 @@ def test_structure_agrees_with_the_presets_on_a_mixamo_rig():
 
 
 def test_preset_missing_optional_joints_are_filled_from_the_structure():
-    bones = [(n.replace("ToeBase", "Digits"), p and p.replace("ToeBase", "Digits"), h, t) for n, p, h, t in MIXAMO_TPOSE]
+    bones = [(n.replace("ToeBase", "Digits"), p and p.replace("ToeBase", "Digits"), h, t)
+             for n, p, h, t in MIXAMO_TPOSE]
     names = [b[0] for b in bones]
     assert detect(names).bones["Toes_L"] is None
     m = detect(names, geometry(bones))

@@ -50,7 +50,7 @@ def _check_extremes(ib, walk_req):
                               duration_s=2.0)
     reqs += [far, dataclasses.replace(walk_req, duration_s=min(10.0, ib.max_gap_s))]
     reqs += [dataclasses.replace(walk_req, duration_s=2 / 30)]
-    for r, res in zip(reqs, ib.fill(reqs, 30.0)):
+    for r, res in zip(reqs, ib.fill(reqs, 30.0), strict=False):
         assert_sensible(res, r)
 
 

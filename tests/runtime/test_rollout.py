@@ -39,7 +39,7 @@ def _same_sign(q, ref):
 def test_batched_equals_one_at_a_time(tiny, walk_takes, key_request):
     reqs = _mixed_requests(walk_takes, key_request)
     together = tiny.fill(reqs, 30.0)
-    for r, t in zip(reqs, together):
+    for r, t in zip(reqs, together, strict=False):
         alone, = tiny.fill([r], 30.0)
         assert alone.local_rot.shape == t.local_rot.shape
         np.testing.assert_allclose(_same_sign(t.local_rot, alone.local_rot), alone.local_rot, atol=1e-5, rtol=0)
@@ -62,7 +62,7 @@ def test_one_network_run_per_step_for_all_gaps(tiny, walk_takes, key_request, mo
     longest = max(len(r.times_s) for r in res) + 1 - 1          # 30 fps: steps = frames inside the gap
     assert len(batches) == longest == 59
     assert batches[0] == len(reqs), "every gap is in the first run"
-    assert all(x >= y for x, y in zip(batches, batches[1:])), "finished gaps leave the batch"
+    assert all(x >= y for x, y in zip(batches, batches[1:], strict=False)), "finished gaps leave the batch"
     assert sum(batches) == sum(len(r.times_s) for r in res)
     assert progress[-1] == (longest, longest) and len(progress) == longest
     # timing candidates (1.0x and 1.3x the gap) of the gaps of 1.5 s and more run in the same batch; the longest
@@ -208,6 +208,6 @@ def test_phase_samples_between_future_keys_never_reach_the_network(tiny, walk_ta
         rec = Recorder(tiny.session.run)
         runs.append((reference_rollout(rec, [_setup(tiny, req)], interpolate_phase=flag)[0], rec))
     (a, ra), (b, rb) = runs
-    for xa, xb in zip(ra.X, rb.X):
+    for xa, xb in zip(ra.X, rb.X, strict=False):
         np.testing.assert_array_equal(xa, xb)
     np.testing.assert_array_equal(a.R, b.R)

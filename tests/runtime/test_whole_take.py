@@ -163,5 +163,6 @@ def test_whole_take_cli_json_and_report(tmp_path, tiny_model_path):
 
 
 def test_unknown_whole_take_method_is_refused():
-    with pytest.raises(SystemExit, match="choose from model, model_phase_init, model_zero_phase, model_one_scale, oracle_phase"):
+    want = "choose from model, model_phase_init, model_zero_phase, model_one_scale, oracle_phase"
+    with pytest.raises(SystemExit, match=want):
         ev.main(["--data", str(FIXTURES), "--whole-take", "--methods", "model,nonsense"])

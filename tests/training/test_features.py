@@ -198,8 +198,8 @@ def test_mirroring_swaps_left_and_right(take_motion):
     mfwd = quat.rotate(mm.root_rot, np.broadcast_to(FT.Z_AXIS, m.root_pos.shape))
     np.testing.assert_allclose(mfwd, fwd * S, atol=1e-6)
     # a walk really has different left and right sides at a given frame
-    l, r = names.index("Foot_L"), names.index("Foot_R")
-    assert np.abs(m.world_pos[:, l] - m.world_pos[:, r]).max() > 0.1
+    left, right = names.index("Foot_L"), names.index("Foot_R")
+    assert np.abs(m.world_pos[:, left] - m.world_pos[:, right]).max() > 0.1
 
 
 def test_a_mirrored_sample_is_the_sample_with_left_and_right_swapped(bank, drawn):

@@ -109,7 +109,7 @@ def test_weights_file_round_trips(tmp_path, pae):
     save_weights(model.state_dict(), path, model.cfg, run_id="x", history=[1.0])
     again, meta2 = load_weights(path)
     assert meta2["run_id"] == "x" and meta2["config"] == meta["config"]
-    for (k, a), (k2, b) in zip(model.state_dict().items(), again.state_dict().items()):
+    for (k, a), (k2, b) in zip(model.state_dict().items(), again.state_dict().items(), strict=False):
         assert k == k2 and torch.equal(a, b)
     x = torch.randn(3, PAEConfig().input_channels, PAEConfig().window)
     with torch.no_grad():

@@ -404,7 +404,8 @@ def test_phase_initializer_export_runs_in_the_runtime(banks, work, phase_init_ru
     assert P.shape == (4, FT.TRAJ_KEYS, FT.PHASE_CHANNELS, 3) and np.isfinite(P).all()
     buf = rt_phase_init.buffer_from_keys(P)
     np.testing.assert_allclose(buf[:, ::FT.KEY_STEP, :, 2], np.linalg.norm(P[..., :2], axis=-1), atol=1e-9)
-    q = np.zeros((FT.J, 4)); q[:, 0] = 1.0
+    q = np.zeros((FT.J, 4))
+    q[:, 0] = 1.0
     req = GapRequest(q, np.array([0.0, 0.9, 0.0]), q, np.array([0.0, 0.9, 1.0]), 1.0)
     with_init = ib.fill([req], 30.0, options=FillOptions(phase_init=True))[0]
     without = ib.fill([req], 30.0, options=FillOptions(phase_init=False))[0]
