@@ -17,8 +17,19 @@ CAPTURE_WINDOW = 62
 """Frames of the rated windows: a 60-frame gap with its two keys, about 2 s."""
 
 
+@pytest.fixture(scope="module", autouse=True)
+def prepared():
+    """The whole training data prepared (training/prepare.py), as the recogniser's training reads it; a fresh
+    checkout prepares it here (about 2 min)."""
+    from training.data_access import dataset_root
+    from training.prepare import default_out, prepare
+    if not (default_out() / "DONE").exists():
+        prepare(dataset_root(), default_out(), workers=2)
+    return prepared_dir()
+
+
 @pytest.fixture(scope="module")
-def val_takes():
+def val_takes(prepared):
     return train_style.load_feature_takes(names=validation_names())
 
 
