@@ -14,12 +14,12 @@ Content groups: the take's content label (the dataset's json + cfg/) folded into
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 
 import numpy as np
 
 from model_runtime.skeleton import SKELETON
+from training.data_access import take_label
 
 from .data import Take, pick_evenly
 
@@ -42,16 +42,7 @@ def content_group(content: str) -> str:
 
 def content_label(bvh_path: str | Path) -> str:
     """The take's content label from its sibling ``.json`` and ``cfg/content_label.txt`` ('' if there is none)."""
-    path = Path(bvh_path)
-    js, cfg = path.with_suffix(".json"), path.parent / "cfg" / "content_label.txt"
-    if not (js.is_file() and cfg.is_file()):
-        return ""
-    try:
-        index = json.loads(js.read_text(encoding="utf-8"))["content"]
-        names = [ln.strip() for ln in cfg.read_text(encoding="utf-8").splitlines() if ln.strip()]
-        return names[index].removeprefix(path.parent.name + "_")
-    except (ValueError, KeyError, IndexError, TypeError):
-        return ""
+    return take_label(bvh_path, "content")
 
 
 def gap_starts(n_frames: int, n: int) -> list[int]:

@@ -34,6 +34,7 @@ from model_runtime import quat
 from model_runtime.skeleton import FPS, SKELETON, TOE_JOINTS
 from model_runtime.styles import AUTO, canonical_style
 from model_runtime.types import FillOptions
+from training.data_access import take_label
 
 from . import metrics
 from .gaps import Gaps, content_label, cut_gaps
@@ -51,16 +52,8 @@ CHUNK = 1024
 def style_label(bvh_path: str | Path) -> str:
     """The take's style label from its sibling ``.json`` and ``cfg/style_label.txt``, canonical
     (``model_runtime.styles.canonical_style``); '' if there is none."""
-    path = Path(bvh_path)
-    js, cfg = path.with_suffix(".json"), path.parent / "cfg" / "style_label.txt"
-    if not (js.is_file() and cfg.is_file()):
-        return ""
-    try:
-        index = json.loads(js.read_text(encoding="utf-8"))["style"]
-        names = [ln.strip() for ln in cfg.read_text(encoding="utf-8").splitlines() if ln.strip()]
-        return canonical_style(names[index].removeprefix(path.parent.name + "_"))
-    except (ValueError, KeyError, IndexError, TypeError):
-        return ""
+    label = take_label(bvh_path, "style")
+    return canonical_style(label) if label else ""
 
 
 def kept_section(page: str | Path) -> str | None:

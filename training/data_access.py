@@ -162,6 +162,19 @@ def _label_names(cfg: Path, kind: str, part: str) -> list[str]:
     return [ln.strip().removeprefix(part + "_") for ln in lines if ln.strip()]
 
 
+def take_label(bvh_path: str | os.PathLike, kind: str) -> str:
+    """A take's ``kind`` label ("content" or "style") from its sibling ``.json`` and ``cfg/{kind}_label.txt``,
+    without the ``<part>_`` prefix; '' when either file is missing or does not name one."""
+    path = Path(bvh_path)
+    js, cfg = path.with_suffix(".json"), path.parent / "cfg"
+    if not (js.is_file() and (cfg / f"{kind}_label.txt").is_file()):
+        return ""
+    try:
+        return _label_names(cfg, kind, path.parent.name)[json.loads(js.read_text(encoding="utf-8"))[kind]]
+    except (ValueError, KeyError, IndexError, TypeError):
+        return ""
+
+
 def list_takes(root: str | os.PathLike) -> list[Take]:
     """Every take under ``root`` (from :func:`dataset_root`), sorted by name, labels from its JSON + cfg/."""
     root = Path(root)
