@@ -29,6 +29,15 @@ over contact frames of the training takes; checked by tests/runtime/test_retarge
 STANCE_TOE_HEIGHT = 0.042
 """Height (m) of the training skeleton's Toes joints above its floor while a foot is planted (median, as above)."""
 
+TOE_FORWARD_LOCAL = ((0.9204, 0.0120, 0.3908), (-0.9398, -0.0435, -0.3390))
+"""Unit direction (L, R), in each Toes joint's local frame, that points forward along the floor while the foot
+is planted (median over contact frames of the training takes, per side; checked by
+tests/runtime/test_retarget_floor.py): where a rig's toes point from the ball of the foot."""
+
+TOE_LENGTH = 0.06
+"""Nominal length (m) from the Toes joint (the ball of the foot) to the tips of the toes; the canonical
+skeleton ends at the ball, so the tips are placed this far along :data:`TOE_FORWARD_LOCAL`."""
+
 KEY_STANDS = 0.05
 """A key whose lower foot is within this (m) of the canonical floor stands on a floor; keys that both lift
 their feet higher (a jump) give no floor, and the planted feet are then left where the model puts them."""

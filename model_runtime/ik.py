@@ -168,8 +168,18 @@ def apply_foot_ik(local_rot, hips_pos, contacts, times, duration, root_fwd, fade
     move = np.linalg.norm(targets - ankle, axis=-1) > 1e-7          # (K, 2)
     if not np.any(move):
         return local_rot
+    return leg_ik(local_rot, wp, wr, targets, move, root_fwd)
+
+
+def leg_ik(local_rot, wp, wr, targets, move, root_fwd):
+    """Both legs' hip and knee turned so each ankle reaches its target, the foot's world rotation kept.
+
+    local_rot (K, J, 4) with its FK world positions wp (K, J, 3) and rotations wr (K, J, 4); targets (K, 2, 3)
+    ankle targets (L, R); move (K, 2) which legs to solve; root_fwd (K, 3) facing (the knee's bend hint).
+    Returns a new local_rot (K, J, 4); legs not moved keep their rotations exactly."""
+    chains = np.array(LEG_CHAINS)                      # (2, 3) hip, knee, ankle
     R = quat.to_matrix(wr)                              # (K, J, 3, 3)
-    a, b, c = wp[:, chains[:, 0]], wp[:, chains[:, 1]], ankle
+    a, b, c = wp[:, chains[:, 0]], wp[:, chains[:, 1]], wp[:, chains[:, 2]]
     Ra, Rb, Rc = R[:, chains[:, 0]], R[:, chains[:, 1]], R[:, chains[:, 2]]
     hint = np.broadcast_to(root_fwd[:, None, :], a.shape)
     Ra2, Rb2 = two_bone_ik(a, b, c, targets, Ra, Rb, hint)

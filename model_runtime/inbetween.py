@@ -25,6 +25,7 @@ from .landing import land
 from .plausibility import check_plausible
 from .resample import resample
 from .rollout import DT, rollout
+from .floor_clamp import keep_above_floor
 from .phase_init import PhaseInitializer, path_beside
 from .session import DEFAULT_THREADS, ModelSession
 from .skeleton import FPS, SKELETON
@@ -130,8 +131,11 @@ class Inbetweener:
             if opts.landing:
                 rot, hips = land(rot, hips, times, c.q0, c.p0, c.q1, c.p1, c.duration, opts.landing_window_s, FPS)
             if c.foot_ik:
+                ground = _keys_floor(c)
                 rot = apply_foot_ik(rot, hips, contacts, times, c.duration, r["root_fwd"], opts.ik_fade_s,
-                                    opts.ik_threshold, opts.ik_release, opts.ik_max_offset, _keys_floor(c))
+                                    opts.ik_threshold, opts.ik_release, opts.ik_max_offset, ground)
+                if ground is not None:      # the floor wins over the landing's smoothness next to a key
+                    rot = keep_above_floor(rot, hips, r["root_fwd"], ground)
         key_c = [motion.contact_labels(quat.fk(q, p, SKELETON.offsets, SKELETON.parents)[0][None],
                                        np.zeros((1, SKELETON.n_joints, 3)))[0] for q, p in ((c.q0, c.p0), (c.q1, c.p1))]
         src_t = np.concatenate([[0.0], times, [c.duration]])

@@ -50,10 +50,9 @@ class FillOptions:
     position_smoothing: float = 0.25    # hips = lerp(prev + v/30, predicted, this); 1 = no smoothing (reference 0.5)
     contact_power: float = 3.0          # skewed smooth-step power of the predicted contacts
     phase_stability: float = 0.5        # phase update: slerp weight toward the predicted phase
-    phase_init: bool = False            # start each gap's phases from the phase initializer (when the model has
-    #                                     one) instead of zeros; better on L2P and L2Q (docs/evaluation.md
-    #                                     §Starting phases) but off until a control-rig foot sinking with it
-    #                                     is fixed (docs/features.md §Starting phases)
+    phase_init: bool = True             # start each gap's phases from the phase initializer (when the model has
+    #                                     one) instead of zeros: lower L2P and L2Q at every length
+    #                                     (docs/evaluation.md §Starting phases)
     time_scales: tuple = (1.0, 1.3)     # told durations (x the gap) rolled out together; the one whose root
     #                                     arrives on time is kept and retimed onto the gap (model_runtime.timing);
     #                                     (1.0,) = the network's own timing only

@@ -91,9 +91,10 @@ def _written(obj, controls):
     return out
 
 
-def _value(fcurves, obj, name, prop, size, frame) -> np.ndarray:
-    """A control channel's value at a frame: its F-curves, else the current property value."""
-    out = np.array(getattr(obj.pose.bones[name], prop), dtype=np.float64)[:size]
+def _value(fcurves, saved, name, prop, size, frame) -> np.ndarray:
+    """A control channel's value at a frame: its F-curves, else the value the property held before the fill
+    (``saved``, :func:`_snapshot`: the solver poses the controls, so their live values are its last frame's)."""
+    out = np.array(saved[(name, prop)], dtype=np.float64)[:size]
     for i in range(size):
         fc = fcurves.get((armature_io.bone_data_path(name, prop), i))
         if fc is not None:
@@ -137,14 +138,15 @@ def _requests(obj, retargeter, names, gap_list, fps, settings, path_world, first
     return out
 
 
-def _updates(obj, fcurves, controls, gap, frames, basis):
-    """{(control, prop, index): (a, b, frames, values, value_at_a, value_at_b)} for one gap."""
+def _updates(obj, fcurves, saved, controls, gap, frames, basis):
+    """{(control, prop, index): (a, b, frames, values, value_at_a, value_at_b)} for one gap; ``saved``: the
+    controls' values before the fill (:func:`_snapshot`)."""
     a, b = gap
     out = {}
     for name, prop, size in _written(obj, controls):
         k = next(i for i, c in enumerate(controls) if c.name == name)
-        before = _value(fcurves, obj, name, prop, size, a)
-        after = _value(fcurves, obj, name, prop, size, b)
+        before = _value(fcurves, saved, name, prop, size, a)
+        after = _value(fcurves, saved, name, prop, size, b)
         if prop == "location":
             values = basis[:, k, :3, 3]
         else:
@@ -230,7 +232,7 @@ def inbetween(obj, scene, settings, channelbag, progress=None, depsgraph=None):
             frames = a + np.asarray(res.times_s, np.float64) * fps
             targets = retargeter.from_canonical(res.local_rot, res.hips_pos)
             basis = control_solver.solve(obj, scene, controls, frames, *carried_targets(obj, controls, names, targets))
-            for key, update in _updates(obj, fcurves, controls, (a, b), frames, basis).items():
+            for key, update in _updates(obj, fcurves, saved, controls, (a, b), frames, basis).items():
                 per_curve.setdefault(key, []).append(update)
             all_frames.append(frames)
             all_targets.append(targets)

@@ -133,6 +133,8 @@ def test_walk_on_ik_controls_end_to_end(rig_file, quality_model):
     ob = _walk(rig_file)
     name = ob.name
     before = h.snapshot(ob)
+    deform = [b.name for b in ob.data.bones if b.name.startswith("DEF-")]
+    key_pose = rr.world_points(ob, deform, np.array([rr.KEY_A, rr.KEY_B]))
     model = runtime_bridge.load_inbetweener(quality_model)
     bpy.ops.ed.undo_push(message="before in-between")
     started = time.perf_counter()
@@ -156,6 +158,10 @@ def test_walk_on_ik_controls_end_to_end(rig_file, quality_model):
     assert not any(n.startswith(("DEF-", "ORG-", "MCH-")) for n in written)
     for key, keys in after.items():
         assert all(np.isfinite(keys[a]).all() for a in ("co", "handle_left", "handle_right")), key
+
+    # the key poses, as Blender evaluates them, are the animator's: controls without keys (the toes) are keyed
+    # at the keys with the values they held, not with the solver's last frame
+    np.testing.assert_allclose(rr.world_points(ob, deform, np.array([rr.KEY_A, rr.KEY_B])), key_pose, atol=1e-5)
 
     # the motion, as Blender evaluates the deform bones
     frames = np.arange(rr.KEY_A, rr.KEY_B + 1)

@@ -141,19 +141,49 @@ def key_request():
     return make_key_request
 
 
+def floor_held_legs(res, req, frames) -> list[int]:
+    """Joints of the legs whose foot the floor pass holds on the floor at any of ``frames`` (indices into the
+    result): ankle, ball or toe tips within 0.1 mm of the keys' floor, with foot IK on. There the floor wins
+    over the landing's continuation into the key (docs/features.md §Floor)."""
+    from model_runtime import floor, quat
+    from model_runtime.floor_clamp import TOES
+    from model_runtime.skeleton import FOOT_JOINTS, LEG_CHAINS, SKELETON
+    if not req.foot_ik:
+        return []
+    keys = [quat.fk(np.asarray(q, float)[None], np.asarray(p, float)[None], SKELETON.offsets, SKELETON.parents)[0][0]
+            for q, p in ((req.start_local_rot, req.start_hips_pos), (req.target_local_rot, req.target_hips_pos))]
+    ground = floor.keys_floor(np.stack(keys))
+    if ground is None:
+        return []
+    wp, wr = quat.fk(res.local_rot[frames], res.hips_pos[frames], SKELETON.offsets, SKELETON.parents)
+    clear = floor.foot_clearance(wp[:, FOOT_JOINTS, 1], wp[:, TOES, 1])
+    tip = np.einsum("ksij,sj->ksi", quat.to_matrix(wr)[:, TOES], np.asarray(floor.TOE_FORWARD_LOCAL))
+    tips = wp[:, TOES, 1] + floor.TOE_LENGTH * tip[..., 1] / np.linalg.norm(tip, axis=-1)
+    held = (np.abs(clear - ground) < 1e-4) | (np.abs(tips - ground - floor.STANCE_TOE_HEIGHT) < 1e-4)
+    return [j for side, chain in enumerate(LEG_CHAINS) if held[:, side].any()
+            for j in (chain[0], chain[1], chain[2], TOES[side])]
+
+
 def residuals_at_keys(res, req):
     """Largest |vector part| of the rotation residual and |position residual| at the start and target keys,
-    continuing the returned frames one step (30 fps) to each key."""
+    continuing the returned frames one step (30 fps) to each key. The legs :func:`floor_held_legs` names on
+    the two frames next to a key are left out of that key's rotation residual."""
     from model_runtime import landing, quat
     q0 = quat.normalize(np.asarray(req.start_local_rot, float))
     q1 = quat.normalize(np.asarray(req.target_local_rot, float))
     r = res.local_rot
     c_end = landing.continue_rot(r[-2], r[-1], 1.0)
     c_start = landing.continue_rot(r[1], r[0], 1.0)
-    rot_err = lambda a, b: np.max(np.abs(quat.hemisphere(quat.mul(a, quat.conj(b)))[..., 1:]))  # noqa: E731
+
+    def rot_err(a, b, held):
+        keep = [j for j in range(len(a)) if j not in held]
+        return np.max(np.abs(quat.hemisphere(quat.mul(a[keep], quat.conj(b[keep])))[..., 1:]))
+
     p = res.hips_pos
-    return (rot_err(q1, c_end), np.max(np.abs(2 * p[-1] - p[-2] - req.target_hips_pos)),
-            rot_err(q0, c_start), np.max(np.abs(2 * p[0] - p[1] - req.start_hips_pos)))
+    return (rot_err(q1, c_end, floor_held_legs(res, req, [-2, -1])),
+            np.max(np.abs(2 * p[-1] - p[-2] - req.target_hips_pos)),
+            rot_err(q0, c_start, floor_held_legs(res, req, [0, 1])),
+            np.max(np.abs(2 * p[0] - p[1] - req.start_hips_pos)))
 
 
 @pytest.fixture(scope="session")

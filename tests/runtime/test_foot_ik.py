@@ -94,7 +94,7 @@ def test_ik_keeps_keys_and_hips_and_changes_only_the_legs(tiny, walk_takes, key_
     reqs = [key_request(t, 20, 45) for t in walk_takes[:3]]
     on = tiny.fill(reqs, 30.0)
     off = tiny.fill([dataclasses.replace(r, foot_ik=False) for r in reqs], 30.0)
-    legs = sorted({j for c in LEG_CHAINS for j in c})
+    legs = sorted({j for c in LEG_CHAINS for j in c} | set(TOE_JOINTS))   # the floor pass may flex the toes
     others = [j for j in range(SKELETON.n_joints) if j not in legs]
     for r, a, b in zip(reqs, on, off, strict=False):
         np.testing.assert_allclose(a.hips_pos, b.hips_pos)

@@ -118,10 +118,6 @@ def test_no_pop_at_either_key_on_validation_takes(model, varied_takes, walk_take
 
 
 @pytest.mark.needs_model
-@pytest.mark.xfail(strict=True, reason="known limitation of the shipped model, 1 of the 41 gaps: on "
-                   "dataset-2_raise-up-both-hands_active_005 frames 10+15 (arms decelerating into a hold) the "
-                   "model, starting cold, carries the arm raise ~35 deg past the target and back (mean step "
-                   "1.78 deg, real 0.53 deg)")
 def test_joint_motion_is_not_wild_on_validation_takes(model, varied_takes, walk_takes, key_request):
     """The joint rotations' mean per-frame change is at most twice the real motion's between the same keys."""
     wild = [f"{name}: mean step {np.degrees(ang.mean()):.2f} deg, real {np.degrees(g_ang.mean()):.2f} deg"

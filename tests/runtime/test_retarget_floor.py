@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from model_runtime import motion, quat, rigs
-from model_runtime.floor import STANCE_ANKLE_HEIGHT, STANCE_TOE_HEIGHT, foot_clearance, keys_floor
+from model_runtime.floor import (STANCE_ANKLE_HEIGHT, STANCE_TOE_HEIGHT, TOE_FORWARD_LOCAL, foot_clearance,
+                                 keys_floor)
 from model_runtime.ik import reachable_targets
 from model_runtime.retarget import Retargeter, RigRest
 from model_runtime.rigs import RigGeometry
@@ -46,6 +47,25 @@ def test_stance_heights_are_the_training_takes_medians():
         toes += [m.world_pos[c, SKELETON.index(f"Toes_{s}"), 1] for s, c in masks.items()]
     assert np.median(np.concatenate(ankles)) == pytest.approx(STANCE_ANKLE_HEIGHT, abs=0.002)
     assert np.median(np.concatenate(toes)) == pytest.approx(STANCE_TOE_HEIGHT, abs=0.002)
+
+
+def test_toe_forward_is_the_planted_toes_direction_along_the_floor():
+    """floor.TOE_FORWARD_LOCAL: in each Toes joint's frame, the direction of the foot's line projected on the
+    floor while the foot is planted (median over the takes' contact frames), within 0.03."""
+    for i, s in enumerate("LR"):
+        local = []
+        for take in TAKES:
+            m, masks = _planted(take)
+            R = quat.to_matrix(quat.fk(m.local_rot, m.world_pos[:, 0], SKELETON.offsets, SKELETON.parents)[1])
+            toe, foot = SKELETON.index(f"Toes_{s}"), SKELETON.index(f"Foot_{s}")
+            c = masks[s]
+            line = m.world_pos[c, toe] - m.world_pos[c, foot]
+            line[:, 1] = 0.0
+            line /= np.linalg.norm(line, axis=-1, keepdims=True)
+            local.append(np.einsum("fji,fj->fi", R[c, toe], line))
+        median = np.median(np.concatenate(local), axis=0)
+        np.testing.assert_allclose(median, TOE_FORWARD_LOCAL[i], atol=0.03)
+        assert np.linalg.norm(TOE_FORWARD_LOCAL[i]) == pytest.approx(1.0, abs=1e-3)
 
 
 def test_keys_floor_is_where_standing_keys_stand():
