@@ -142,8 +142,8 @@ def key_request():
 
 
 def floor_held_legs(res, req, frames) -> list[int]:
-    """Joints of the legs whose foot the floor pass holds on the floor at any of ``frames`` (indices into the
-    result): ankle, ball or toe tips within 0.1 mm of the keys' floor, with foot IK on. There the floor wins
+    """Joints of the legs whose foot the floor pass holds at any of ``frames`` (indices into the result): ankle,
+    ball or toe tips no higher than 0.1 mm above the keys' floor, with foot IK on. There the floor wins
     over the landing's continuation into the key (docs/features.md §Floor)."""
     from model_runtime import floor, quat
     from model_runtime.floor_clamp import TOES
@@ -159,7 +159,8 @@ def floor_held_legs(res, req, frames) -> list[int]:
     clear = floor.foot_clearance(wp[:, FOOT_JOINTS, 1], wp[:, TOES, 1])
     tip = np.einsum("ksij,sj->ksi", quat.to_matrix(wr)[:, TOES], np.asarray(floor.TOE_FORWARD_LOCAL))
     tips = wp[:, TOES, 1] + floor.TOE_LENGTH * tip[..., 1] / np.linalg.norm(tip, axis=-1)
-    held = (np.abs(clear - ground) < 1e-4) | (np.abs(tips - ground - floor.STANCE_TOE_HEIGHT) < 1e-4)
+    held = (clear <= ground + 1e-4) | (tips <= ground + floor.STANCE_TOE_HEIGHT + 1e-4)   # at the floor, or below
+    #                                                                      it where the leg could not reach
     return [j for side, chain in enumerate(LEG_CHAINS) if held[:, side].any()
             for j in (chain[0], chain[1], chain[2], TOES[side])]
 

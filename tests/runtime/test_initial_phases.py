@@ -55,8 +55,8 @@ def test_zero_phases_reproduce_the_runtime_without_initializer_exactly(model, wa
     assert model.phase_init is not None       # the shipped model has one: switched on, it differs from zeros
     predicted = model.fill(reqs, 30.0, options=FillOptions(phase_init=True))
     assert max(np.abs(a.hips_pos - b.hips_pos).max() for a, b in zip(base, predicted, strict=False)) > 1e-4
-    # the runtime's default: zeros (initializer off)
-    for a, b in zip(base, model.fill(reqs, 30.0), strict=False):
+    # the runtime's default: the initializer on
+    for a, b in zip(predicted, model.fill(reqs, 30.0), strict=False):
         np.testing.assert_array_equal(a.local_rot, b.local_rot)
         np.testing.assert_array_equal(a.hips_pos, b.hips_pos)
     for other in (model.fill(zero, 30.0), model.fill(short, 30.0)):       # given (zero) phases win

@@ -24,7 +24,7 @@ def test_the_measurement_covers_both_modes_and_three_sources(result):
     for by_len in result["modes"].values():
         for ms in by_len.values():
             assert {"model_phase_init", "model_zero_phase", "oracle_phase"} <= set(ms)
-    assert FillOptions().phase_init is False, "docs/features.md §Starting phases says why it is off; update both"
+    assert FillOptions().phase_init is True, "docs/features.md §Starting phases says it is on; update both"
 
 
 def test_the_page_shows_the_measured_numbers(result):

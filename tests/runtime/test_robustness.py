@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from model_runtime import GapRequest, InferenceError, InputError, quat
-from model_runtime.landing import continue_rot
 from model_runtime.skeleton import SKELETON
 from model_runtime.types import FillOptions
 
@@ -19,7 +18,7 @@ def _random_pose(rng, spread=1.0):
     return q, np.array([rng.uniform(-3, 3), rng.uniform(0.3, 1.2), rng.uniform(-3, 3)])
 
 
-def assert_sensible(res, req):
+def assert_sensible(res, req, key_residuals):
     """Finite, unit quaternions, contacts in [0, 1], and the target key met (continuation to it)."""
     for a in (res.local_rot, res.hips_pos, res.contacts, res.times_s):
         assert np.all(np.isfinite(a))
@@ -27,12 +26,9 @@ def assert_sensible(res, req):
     assert res.contacts.min() >= 0.0 and res.contacts.max() <= 1.0
     n = len(res.times_s)
     assert n == round(req.duration_s * 30) - 1
-    if n >= 4:
-        tgt = quat.normalize(np.asarray(req.target_local_rot, float))
-        c = continue_rot(res.local_rot[-2], res.local_rot[-1], 1.0)
-        assert np.max(np.abs(quat.mul(tgt, quat.conj(c))[..., 1:])) < 1e-6 or \
-            np.max(np.abs(quat.mul(-tgt, quat.conj(c))[..., 1:])) < 1e-6
-        np.testing.assert_allclose(2 * res.hips_pos[-1] - res.hips_pos[-2], req.target_hips_pos, atol=1e-6)
+    if n >= 4:       # the legs the floor pass holds next to the key are left out (tests/runtime/conftest.py)
+        rot_end, pos_end, _, _ = key_residuals(res, req)
+        assert rot_end < 1e-6 and pos_end < 1e-6
 
 
 @pytest.fixture
@@ -40,7 +36,7 @@ def walk_req(walk_takes, key_request):
     return key_request(walk_takes[0], 40, 30)
 
 
-def _check_extremes(ib, walk_req):
+def _check_extremes(ib, walk_req, key_residuals):
     rng = np.random.default_rng(11)
     reqs = []
     for spread in (0.3, 1.0, 3.0):
@@ -51,16 +47,16 @@ def _check_extremes(ib, walk_req):
     reqs += [far, dataclasses.replace(walk_req, duration_s=min(10.0, ib.max_gap_s))]
     reqs += [dataclasses.replace(walk_req, duration_s=2 / 30)]
     for r, res in zip(reqs, ib.fill(reqs, 30.0), strict=False):
-        assert_sensible(res, r)
+        assert_sensible(res, r, key_residuals)
 
 
-def test_random_poses_far_targets_long_and_short_gaps_tiny(tiny, walk_req):
-    _check_extremes(tiny, walk_req)
+def test_random_poses_far_targets_long_and_short_gaps_tiny(tiny, walk_req, key_residuals):
+    _check_extremes(tiny, walk_req, key_residuals)
 
 
 @pytest.mark.needs_model
-def test_random_poses_far_targets_long_and_short_gaps(model, walk_req):
-    _check_extremes(model, walk_req)
+def test_random_poses_far_targets_long_and_short_gaps(model, walk_req, key_residuals):
+    _check_extremes(model, walk_req, key_residuals)
 
 
 @pytest.mark.parametrize("fps", [24.0, 30.0, 60.0, 120.0])
