@@ -98,19 +98,9 @@ class RigMap:
             return f"Detected by structure: {n}/{len(SKELETON.names)} joints, confidence {self.confidence_label}"
         return f"Preset {self.preset}: {n}/{len(SKELETON.names)} joints"
 
-    @property
-    def is_complete(self) -> bool:
-        return not self.missing_required
-
     def mapped(self) -> dict[str, str]:
         """Only the mapped joints: canonical joint -> bone name."""
         return {j: b for j, b in self.bones.items() if b}
-
-    def with_bone(self, joint: str, bone: str | None) -> "RigMap":
-        """A copy with one joint re-mapped (preset becomes "custom")."""
-        bones = dict(self.bones)
-        bones[joint] = bone or None
-        return RigMap("custom", bones)
 
 
 def _score(bones: dict[str, str | None]) -> int:

@@ -11,7 +11,7 @@ from model_runtime import motion, quat
 from model_runtime.retarget import STANCE_PITCH_DEG
 from model_runtime.skeleton import SKELETON, to_blender
 from training import bvh
-from tests.runtime.rig_fixtures import MIXAMO_TPOSE
+from tests.runtime.rig_fixtures import MIXAMO_TPOSE, with_bone
 
 bpy = pytest.importorskip("bpy")
 
@@ -218,7 +218,7 @@ def test_rig_map_is_stored_on_the_armature_and_saved(registered, tmp_path):
     assert rig_io.load_rig_map(ob) is None
     found = rig_io.ensure_rig_map(ob)
     assert found.preset == "mixamo" and rig_io.load_rig_map(ob) == found
-    edited = found.with_bone("Chest", "Spine1").with_bone("Toes_L", None)
+    edited = with_bone(with_bone(found, "Chest", "Spine1"), "Toes_L", None)
     rig_io.store_rig_map(ob, edited)
     assert rig_io.ensure_rig_map(ob) == edited              # a stored map is not re-detected
     path = tmp_path / "rig.blend"

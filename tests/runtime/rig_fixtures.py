@@ -5,6 +5,7 @@
 - :func:`bone_frame`: a rest rotation like Blender's (local Y along head -> tail, any roll).
 - :func:`make_rest`: bone list + rolls -> (names, parents, rest matrices (B, 4, 4)).
 - :func:`imported_bvh_rig` / :func:`imported_bvh_pose`: what Blender's BVH importer builds for a take.
+- :func:`with_bone`: a rig map with one joint re-mapped, as a hand edit in the Rig panel makes it.
 """
 from __future__ import annotations
 
@@ -13,11 +14,17 @@ from pathlib import Path
 import numpy as np
 
 from model_runtime import quat
+from model_runtime.rigs import RigMap
 from model_runtime.skeleton import Y_UP_TO_Z_UP, to_blender
 from training import bvh as bvh_io
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 RIG_NAMES = Path(__file__).resolve().parent / "data" / "rig_names"
+
+
+def with_bone(rig_map: RigMap, joint: str, bone: str | None) -> RigMap:
+    """A copy of rig_map with one joint mapped to bone (None or "": unmapped); its preset becomes "custom"."""
+    return RigMap("custom", {**rig_map.bones, joint: bone})
 
 
 def rig_names(file_name: str) -> list[str]:

@@ -11,7 +11,7 @@ from model_runtime.retarget import (TWIST_AXES, Retargeter, RigRest, basis_from_
                                     pose_from_basis)
 from model_runtime.skeleton import SKELETON, to_blender
 from tests.runtime.rig_fixtures import (MIXAMO_TPOSE, imported_bvh_pose, imported_bvh_rig, load_fixture, make_rest,
-                                        random_rotations)
+                                        random_rotations, with_bone)
 
 
 def object_matrix(angle_z=0.0, translation=(0, 0, 0), scale=1.0, angle_x=0.0):
@@ -30,7 +30,7 @@ def tpose_rig(rolls_seed=None, obj=None, size=1.0, drop=()):
     rr = RigRest(names, parents, rest, np.eye(4) if obj is None else obj)
     rm = rigs.detect(names)
     for j in drop:
-        rm = rm.with_bone(j, None)
+        rm = with_bone(rm, j, None)
     return rr, rm
 
 
@@ -274,11 +274,11 @@ def test_basis_and_pose_are_inverse():
 def test_bad_input_is_rejected_with_clear_errors():
     rr, rm = tpose_rig()
     with pytest.raises(InputError, match="Hand_L"):
-        Retargeter(rm.with_bone("Hand_L", None), rr)
+        Retargeter(with_bone(rm, "Hand_L", None), rr)
     with pytest.raises(InputError, match="does not have"):
-        Retargeter(rm.with_bone("Head", "NoSuchBone"), rr)
+        Retargeter(with_bone(rm, "Head", "NoSuchBone"), rr)
     with pytest.raises(InputError, match="more than one"):
-        Retargeter(rm.with_bone("Head", rm.bones["Neck"]), rr)
+        Retargeter(with_bone(rm, "Head", rm.bones["Neck"]), rr)
     rt = Retargeter(rm, rr)
     with pytest.raises(InputError, match=r"\(F, 28, 4, 4\)"):
         rt.to_canonical(np.zeros((2, 3, 4, 4)))

@@ -7,7 +7,7 @@ from model_runtime import rigs
 from model_runtime.rigs import OPTIONAL_JOINTS, REQUIRED_JOINTS, RigMap, detect, map_with_preset
 from model_runtime.rigs.generic import split_side
 from model_runtime.skeleton import SKELETON
-from tests.runtime.rig_fixtures import RIG_NAMES, rig_names
+from tests.runtime.rig_fixtures import RIG_NAMES, rig_names, with_bone
 
 # file -> (preset, a few joints and the bone they must get)
 EXPECTED = {
@@ -68,7 +68,6 @@ def test_detects_rig_family(file_name):
 def test_missing_required_joints_are_listed():
     m = detect(rig_names("incomplete_no_hands_feet.txt"))
     assert m.missing_required == ["Hand_L", "Hand_R", "Foot_L", "Foot_R"]
-    assert not m.is_complete
     names = [n for n in rig_names("mixamo.txt") if n not in ("mixamorig:LeftHand", "mixamorig:Head")]
     m = detect(names)
     assert m.preset == "mixamo" and m.missing_required == ["Head", "Hand_L"]
@@ -113,9 +112,9 @@ def test_rig_map_validation_and_editing():
         RigMap("custom", {"Elbow": "x"})
     m = detect(rig_names("mixamo_no_prefix.txt"))
     assert set(m.bones) == set(SKELETON.names)
-    e = m.with_bone("Chest", "Spine1")
+    e = with_bone(m, "Chest", "Spine1")
     assert e.preset == "custom" and e.bones["Chest"] == "Spine1" and m.bones["Chest"] == "Spine2"
-    assert m.with_bone("Hand_L", "").missing_required == ["Hand_L"]
+    assert with_bone(m, "Hand_L", "").missing_required == ["Hand_L"]
 
 
 def test_presets_by_name():
