@@ -72,11 +72,6 @@ class StructureMatch:
     confidence: dict[str, float]
     notes: tuple[str, ...] = ()
 
-    @property
-    def overall(self) -> float:
-        """Lowest confidence of a mapped joint (0 when nothing was found)."""
-        return min(self.confidence.values()) if self.confidence else 0.0
-
 
 class _Tree:
     """Children, subtree extremes and depths of a RigGeometry."""

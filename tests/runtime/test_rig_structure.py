@@ -105,7 +105,7 @@ def test_not_a_humanoid_maps_nothing():
         (f"Bone.{i:03d}", "Bone" if i == 1 else f"Bone.{i - 1:03d}", np.array([0, 0, i]), np.array([0, 0, i + 1.0]))
         for i in range(1, 9)]
     found = detect_structure(geometry(chain))
-    assert all(b is None for b in found.bones.values()) and found.overall == 0.0
+    assert all(b is None for b in found.bones.values()) and found.confidence == {}
     m = detect([b[0] for b in chain], geometry(chain))
     assert m.missing_required == list(rigs.REQUIRED_JOINTS)
 
