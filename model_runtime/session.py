@@ -133,9 +133,3 @@ class ModelSession:
     def run(self, X: np.ndarray) -> np.ndarray:
         """(B, INPUT.size) -> (B, OUTPUT.size) float32."""
         return self._sess.run([contract.OUTPUT_NAME], {contract.INPUT_NAME: np.ascontiguousarray(X, np.float32)})[0]
-
-    def run_with_gating(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(B, INPUT.size) -> Y (B, OUTPUT.size), G (B, experts)."""
-        y, g = self._sess.run([contract.OUTPUT_NAME, contract.GATING_NAME],
-                              {contract.INPUT_NAME: np.ascontiguousarray(X, np.float32)})
-        return y, g

@@ -21,6 +21,7 @@ import onnx.helper
 import onnxruntime
 import pytest
 
+from tests.model_outputs import run_with_gating
 from tools import build_addon
 
 REPO = Path(__file__).resolve().parents[2]
@@ -38,9 +39,9 @@ blocker = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(blocker)
 blocker.install(sys.argv[2].split(","))
 import onnxruntime
-from model_runtime import contract
 from model_runtime.phase_init import KEY_ROLE, ROLE, PhaseInitializer
 from model_runtime.session import ModelSession
+from tests.model_outputs import run_with_gating
 job = json.loads(sys.argv[3])
 X = np.load(job["inputs"])
 out = {"version": onnxruntime.__version__, "file": onnxruntime.__file__}
@@ -49,7 +50,7 @@ for model in job["models"]:
     if meta.get(KEY_ROLE) == ROLE:
         np.save(job["out"] + pathlib.Path(model).stem + ".P.npy", PhaseInitializer(model, threads=1).predict(X))
     else:
-        Y, G = ModelSession(model, threads=1).run_with_gating(X)
+        Y, G = run_with_gating(ModelSession(model, threads=1), X)
         np.save(job["out"] + pathlib.Path(model).stem + ".Y.npy", Y)
         np.save(job["out"] + pathlib.Path(model).stem + ".G.npy", G)
 print(json.dumps(out))
@@ -125,7 +126,7 @@ def test_the_bundled_onnxruntime_runs_the_shipped_models_like_the_dev_one(instal
         if meta.get(KEY_ROLE) == ROLE:
             here = {"P": PhaseInitializer(model, threads=1).predict(X)}
         else:
-            here = dict(zip("YG", ModelSession(model, threads=1).run_with_gating(X), strict=False))
+            here = dict(zip("YG", run_with_gating(ModelSession(model, threads=1), X), strict=False))
         for name, ours in here.items():
             theirs = np.load(tmp_path / f"{model.stem}.{name}.npy")
             assert theirs.shape == ours.shape and np.isfinite(theirs).all()

@@ -11,6 +11,7 @@ import onnx
 import pytest
 
 from model_runtime import Inbetweener, ModelError, RuntimeUnavailableError, contract, features, session
+from tests.model_outputs import run_with_gating
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 
@@ -142,8 +143,10 @@ def test_default_model_path_points_at_the_add_on_models_folder():
 
 def test_threads_setting_and_run(tiny_model_path):
     s = session.ModelSession(tiny_model_path, threads=1)
-    y, g = s.run_with_gating(np.zeros((3, features.INPUT.size), np.float32))
+    X = np.zeros((3, features.INPUT.size), np.float32)
+    y, g = run_with_gating(s, X)
     assert y.shape == (3, features.OUTPUT.size) and np.allclose(g.sum(1), 1.0, atol=1e-5)
+    np.testing.assert_array_equal(s.run(X), y)
 
 
 def test_one_thread_by_default_and_idle_threads_never_spin(tiny_model_path):

@@ -23,6 +23,7 @@ from model_runtime.styles import STYLES
 from training import bvh, export_onnx, phase_init, recipe, train_moe, train_pae
 from training.common import validation_names
 from training.prepare import code_fingerprint, find_takes, load_prepared, prepare, prepare_take
+from tests.model_outputs import run_with_gating
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 
@@ -307,7 +308,7 @@ def test_runtime_session_accepts_the_export(exported, banks):
     assert s.n_experts == 2 and s.styles == STYLES
     assert s.weights_verified  # the export carries the hash of its weights
     X = banks[1].sample(np.random.default_rng(4), 8)[0]
-    y, g = s.run_with_gating(X)
+    y, g = run_with_gating(s, X)
     assert y.shape == (8, FT.OUTPUT.size) and np.isfinite(y).all()
 
 
