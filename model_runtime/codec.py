@@ -42,7 +42,6 @@ STATE_IN = ("state.pos", "state.fwd", "state.up", "state.vel", "target.pos", "ta
 _TRAJ_IN, _STATE_IN = block(INPUT, TRAJ_IN), block(INPUT, STATE_IN)
 _J = INPUT.slot("state.pos").count
 _TK = INPUT.slot("traj.pos").count
-_XZ = np.array([1.0, 0.0, 1.0])
 
 
 def _out(name):
@@ -179,11 +178,6 @@ class OutputReader:
         return self.Yz[:B]
 
 
-def with_zero(Y) -> np.ndarray:
-    """Y (B, OUTPUT.size) -> a new Yz (B, 1 + OUTPUT.size)."""
-    return OutputReader(len(Y)).load(Y)
-
-
 def decode_roots(Yz, M, frame_pos):
     """Next root: ego in E and goal in G, (B, 2, 3 [pos (y = 0), fwd (unnormalised), vel], 3) world.
 
@@ -202,34 +196,3 @@ def decode_next(Yz, M, offsets):
     w[:, :, NEXT_POS] += offsets
     w[:, :, NEXT_DIRS] = unit(w[:, :, NEXT_DIRS])
     return w
-
-
-def decode_root(Y, root_pos, M_root, goal_pos, M_goal):
-    """Next root: ego (in E) and goal (in G), each (B, 3, 3) = world (pos (y=0), fwd (unnormalised), vel)."""
-    w = decode_roots(with_zero(Y), np.stack([M_root, M_goal], 1), np.stack([root_pos, goal_pos], 1) * _XZ)
-    return w[:, 0], w[:, 1]
-
-
-def _next_offsets(next_pos, goal_pos, target_pos):
-    off = np.empty((len(next_pos), 2, NEXT_POS.stop, 3))
-    off[:, 0, KEY_POS] = (next_pos * _XZ)[:, None]
-    off[:, 0, JOINT_POS] = next_pos[:, None]
-    off[:, 1, KEY_POS] = (goal_pos * _XZ)[:, None]
-    off[:, 1, JOINT_POS] = target_pos
-    return off
-
-
-def decode_traj(Y, next_pos, M_next, goal_pos, M_goal):
-    """Future keys 1..6: ego (in N) and goal (in G), each (B, 6, 3, 3) = world (pos, unit fwd, vel)."""
-    w = decode_next(with_zero(Y), np.stack([M_next, M_goal], 1),
-                    _next_offsets(next_pos, goal_pos, np.zeros((len(Y), _J, 3))))
-    keys = np.stack([w[:, :, KEY_POS], w[:, :, KEY_FWD], w[:, :, KEY_VEL]], 3)
-    return keys[:, 0], keys[:, 1]
-
-
-def decode_pose(Y, next_pos, M_next, M_goal, target_pos):
-    """Next pose: ego (in N) and goal (in the semi-joint frames H_b), each (B, 4, J, 3) = world
-    (pos, unit fwd, unit up, vel)."""
-    w = decode_next(with_zero(Y), np.stack([M_next, M_goal], 1), _next_offsets(next_pos, next_pos, target_pos))
-    pose = np.stack([w[:, :, JOINT_POS], w[:, :, JOINT_FWD], w[:, :, JOINT_UP], w[:, :, JOINT_VEL]], 2)
-    return pose[:, 0], pose[:, 1]

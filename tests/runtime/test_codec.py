@@ -33,6 +33,47 @@ def world_from_local(local_R: np.ndarray) -> np.ndarray:
     return out
 
 
+XZ = np.array([1.0, 0.0, 1.0])
+
+
+def decode_root(Y, root_pos, M_root, goal_pos, M_goal):
+    """codec.decode_roots on raw outputs Y: ego (in E) and goal (in G), each (B, 3, 3) = world (pos (y=0),
+    fwd (unnormalised), vel)."""
+    w = codec.decode_roots(codec.OutputReader(len(Y)).load(Y), np.stack([M_root, M_goal], 1),
+                           np.stack([root_pos, goal_pos], 1) * XZ)
+    return w[:, 0], w[:, 1]
+
+
+def next_offsets(next_pos, goal_pos, target_pos):
+    """codec.decode_next's offsets: the keys at the frame's position (y = 0), the joints at next_pos (ego) and
+    target_pos (goal)."""
+    off = np.empty((len(next_pos), 2, codec.NEXT_POS.stop, 3))
+    off[:, 0, codec.KEY_POS] = (next_pos * XZ)[:, None]
+    off[:, 0, codec.JOINT_POS] = next_pos[:, None]
+    off[:, 1, codec.KEY_POS] = (goal_pos * XZ)[:, None]
+    off[:, 1, codec.JOINT_POS] = target_pos
+    return off
+
+
+def decode_traj(Y, next_pos, M_next, goal_pos, M_goal):
+    """codec.decode_next's future keys 1..6: ego (in N) and goal (in G), each (B, 6, 3, 3) = world (pos, unit fwd,
+    vel)."""
+    w = codec.decode_next(codec.OutputReader(len(Y)).load(Y), np.stack([M_next, M_goal], 1),
+                          next_offsets(next_pos, goal_pos, np.zeros((len(Y), J, 3))))
+    keys = np.stack([w[:, :, codec.KEY_POS], w[:, :, codec.KEY_FWD], w[:, :, codec.KEY_VEL]], 3)
+    return keys[:, 0], keys[:, 1]
+
+
+def decode_pose(Y, next_pos, M_next, M_goal, target_pos):
+    """codec.decode_next's next pose: ego (in N) and goal (in the semi-joint frames H_b), each (B, 4, J, 3) = world
+    (pos, unit fwd, unit up, vel)."""
+    w = codec.decode_next(codec.OutputReader(len(Y)).load(Y), np.stack([M_next, M_goal], 1),
+                          next_offsets(next_pos, next_pos, target_pos))
+    pose = np.stack([w[:, :, codec.JOINT_POS], w[:, :, codec.JOINT_FWD], w[:, :, codec.JOINT_UP],
+                     w[:, :, codec.JOINT_VEL]], 2)
+    return pose[:, 0], pose[:, 1]
+
+
 def _q(*shape):
     return quat.normalize(RNG.normal(size=shape + (4,)))
 
@@ -109,17 +150,17 @@ def test_decoders_match_features():
     ep[:, 1] = gp[:, 1] = npos[:, 1] = 0.0          # root frames sit on the ground
     tp = RNG.normal(size=(B, J, 3))
     ref = reference_decoding.decode_root(Y, root_pos=ep, root_rot=er, goal_pos=gp, goal_rot=gr)
-    for mine, key in zip(codec.decode_root(Y, ep, Me, gp, Mg), ("ego", "goal"), strict=False):
+    for mine, key in zip(decode_root(Y, ep, Me, gp, Mg), ("ego", "goal"), strict=False):
         p, r, v = ref[key]
         np.testing.assert_allclose(mine[:, 0], p, atol=1e-6)
         np.testing.assert_allclose(kinematics.horizontal_unit(mine[:, 1]), forward_of(r), atol=1e-6)
         np.testing.assert_allclose(mine[:, 2], v, atol=1e-6)
     ref = reference_decoding.decode_traj(Y, next_root_pos=npos, next_root_rot=nr, goal_pos=gp, goal_rot=gr)
-    for mine, key in zip(codec.decode_traj(Y, npos, Mn, gp, Mg), ("ego", "goal"), strict=False):
+    for mine, key in zip(decode_traj(Y, npos, Mn, gp, Mg), ("ego", "goal"), strict=False):
         for i, b in enumerate(ref[key]):
             np.testing.assert_allclose(mine[:, :, i], b, atol=1e-6)
     ref = reference_decoding.decode_pose(Y, next_root_pos=npos, next_root_rot=nr, goal_rot=gr, target_pos=tp)
-    for mine, key in zip(codec.decode_pose(Y, npos, Mn, Mg, tp), ("ego", "goal"), strict=False):
+    for mine, key in zip(decode_pose(Y, npos, Mn, Mg, tp), ("ego", "goal"), strict=False):
         for i, b in enumerate(ref[key]):
             np.testing.assert_allclose(mine[:, i], b, atol=1e-6)
 
