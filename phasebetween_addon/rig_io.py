@@ -2,12 +2,10 @@
 
     read_rig_rest(obj, bone_names=None) -> retarget.RigRest       # rest matrices + object matrix_world
     read_pose_matrices(obj, frames, bone_names=None) -> (F, B, 4, 4)   # evaluated PoseBone.matrix (frame_set)
-    apply_pose_matrices(obj, pose (B, 4, 4), bone_names=None)     # set matrix_basis of all bones (preview/tests)
     load_rig_map(obj) -> rigs.RigMap | None                        # what is stored on obj.data
     store_rig_map(obj, rig_map)                                    # writes obj.data.phasebetween_rig
     rig_map_for_preset(obj, preset) -> rigs.RigMap                 # "AUTO" = detect, else a named preset
     rig_map_issues(obj) -> (missing_required, absent_bones)         # what the Rig panel flags in red
-    ensure_rig_map(obj) -> rigs.RigMap                             # stored map, or auto-detect + store
     make_retargeter(obj, rest=None) -> retarget.Retargeter         # stored or detected map, the rig's rest
     retargeter(rig_map, rest) -> retarget.Retargeter               # how the add-on makes every Retargeter
 
@@ -19,7 +17,6 @@ from __future__ import annotations
 
 import bpy
 import numpy as np
-from mathutils import Matrix
 
 from .rig_geometry import read_rig_geometry
 from .runtime_bridge import InputError, retarget, rigs, skeleton
@@ -79,15 +76,6 @@ def read_pose_matrices(obj, frames, bone_names=None) -> np.ndarray:
     finally:
         scene.frame_set(keep[0], subframe=keep[1])
     return out
-
-
-def apply_pose_matrices(obj, pose: np.ndarray, bone_names=None) -> None:
-    """Set every bone's channels so the armature-space pose is ``pose`` (B, 4, 4); no keys are made."""
-    rest = read_rig_rest(obj, bone_names, update=False)
-    basis = retarget.basis_from_pose(rest, np.asarray(pose, dtype=np.float64)[None])[0]
-    for pb, m in zip(_bones_in_order(obj, bone_names), basis, strict=False):
-        pb.matrix_basis = Matrix(m.tolist())
-    bpy.context.view_layer.update()
 
 
 # ------------------------------------------------------------------ rig map storage
@@ -228,15 +216,6 @@ def rig_map_issues(obj) -> tuple[list[str], list[tuple[str, str]]]:
     missing = [j for j in rigs.REQUIRED_JOINTS if not mapped.get(j)]
     absent = [(it.joint, it.bone) for it in store.joints if it.bone and it.bone not in bones]
     return missing, absent
-
-
-def ensure_rig_map(obj) -> "rigs.RigMap":
-    """The stored map; when none is stored, auto-detect from the bone names and store it."""
-    found = load_rig_map(obj)
-    if found is None:
-        found = detect_rig_map(obj)
-        store_rig_map(obj, found)
-    return found
 
 
 RIG_FEET = "stance"

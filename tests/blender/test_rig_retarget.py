@@ -7,13 +7,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from model_runtime import motion, quat
+from model_runtime import motion, quat, retarget
 from model_runtime.retarget import STANCE_PITCH_DEG
 from model_runtime.skeleton import SKELETON, to_blender
 from training import bvh
 from tests.runtime.rig_fixtures import MIXAMO_TPOSE, with_bone
 
 bpy = pytest.importorskip("bpy")
+
+from mathutils import Matrix  # noqa: E402
 
 from phasebetween_addon import path_sampling, rig_io  # noqa: E402
 from tests.blender.rig_builders import new_armature  # noqa: E402
@@ -40,12 +42,20 @@ def world_heads(ob) -> np.ndarray:
     return buf.reshape(-1, 3).astype(np.float64) @ M[:3, :3].T + M[:3, 3]
 
 
+def apply_pose_matrices(ob, pose: np.ndarray) -> None:
+    """Set every bone's channels so the armature-space pose is pose (B, 4, 4), bones in ob.pose.bones order."""
+    basis = retarget.basis_from_pose(rig_io.read_rig_rest(ob, update=False), np.asarray(pose, np.float64)[None])[0]
+    for pb, m in zip(ob.pose.bones, basis, strict=True):
+        pb.matrix_basis = Matrix(m.tolist())
+    bpy.context.view_layer.update()
+
+
 def drive(ob, rt, local_rot, hips_pos):
     """Pose the armature with the canonical frames one by one; -> (F, B, 3) world heads."""
     pose = rt.from_canonical(local_rot, hips_pos)
     out = []
     for p in pose:
-        rig_io.apply_pose_matrices(ob, p)
+        apply_pose_matrices(ob, p)
         out.append(world_heads(ob))
     return np.stack(out), pose
 
@@ -176,7 +186,7 @@ def test_mixamo_tpose_rig_in_blender(registered):
     # Blender's evaluated pose, read back, gives the canonical motion again
     read = []
     for p in pose:
-        rig_io.apply_pose_matrices(ob, p)
+        apply_pose_matrices(ob, p)
         buf = np.empty(len(ob.pose.bones) * 16, np.float32)
         ob.pose.bones.foreach_get("matrix", buf)
         read.append(buf.reshape(-1, 4, 4).transpose(0, 2, 1))
@@ -216,11 +226,12 @@ def test_rig_map_is_stored_on_the_armature_and_saved(registered, tmp_path):
     bones = [(n, p, h, t) for n, p, h, t in MIXAMO_TPOSE]
     ob = new_armature("Store", bones)
     assert rig_io.load_rig_map(ob) is None
-    found = rig_io.ensure_rig_map(ob)
+    found = rig_io.detect_rig_map(ob)
+    rig_io.store_rig_map(ob, found)
     assert found.preset == "mixamo" and rig_io.load_rig_map(ob) == found
     edited = with_bone(with_bone(found, "Chest", "Spine1"), "Toes_L", None)
     rig_io.store_rig_map(ob, edited)
-    assert rig_io.ensure_rig_map(ob) == edited              # a stored map is not re-detected
+    assert rig_io.make_retargeter(ob).rig_map == edited     # a stored map is not re-detected
     path = tmp_path / "rig.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(path))
     bpy.ops.wm.read_factory_settings(use_empty=True)
