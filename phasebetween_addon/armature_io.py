@@ -1,4 +1,12 @@
-"""bpy -> numpy: the armature's bones and rest pose, its channels evaluated from the action, the canonical poses.
+"""The action's channels, evaluated from its F-curves: the keyed poses the fill reads and the channels it writes.
+
+    describe_rig(obj) -> Rig                          # bones parent-first, rest (rig_io.read_rig_rest), rotation modes
+    fcurve_table, evaluate_channels, armature_pose    # the keyed pose at any frames
+    channels_from_canonical                           # canonical frames -> the mapped bones' channels to key
+    bone_data_path, rotation_property                 # a bone's F-curve data paths
+
+Which module: this one for the animator's keys (what the fill reads and writes); :mod:`.rig_io` for the rig
+(rest, rig map, Retargeter) and for the pose as Blender evaluates it (constraints, drivers, NLA; it sets the frame).
 
 Poses are read by evaluating the action's F-curves (``FCurve.evaluate``, which
 includes F-curve modifiers) and doing Blender's forward kinematics in numpy

@@ -12,6 +12,11 @@
 The rig map lives on the Armature data block (``Armature.phasebetween_rig``: a preset name and one
 (joint, bone) item per canonical joint), so it is saved in the .blend and shared by objects that share
 the armature. Register with :data:`RIG_CLASSES` / :func:`register` (property groups first).
+
+Which module: this one for the rig (rest, rig map, Retargeter) and for the pose as Blender evaluates it
+(``read_pose_matrices``: constraints, drivers, NLA; read by the control-rig fill, whose bones follow
+constraints); :mod:`.armature_io` for the action's keys, evaluated from the F-curves without changing the
+frame (what the fill reads and writes).
 """
 from __future__ import annotations
 
