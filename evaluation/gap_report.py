@@ -57,7 +57,7 @@ def markdown(whole: dict, info: dict | None = None) -> str:
            "while the target key (N + 1 frames later) is inside the take; the keys are the capture's poses. "
            "Every method starts cold (only the two keys); the model runs as shipped (landing, foot IK). "
            "`oracle phase` is the same model fed the PAE phases of the capture around the start key "
-           "(frames −30…+30, so it sees 1 s ahead) instead of zero phases: what any phase initializer "
+           "(frames −30…+30, so it sees 1 s ahead) instead of the initializer's: what any phase initializer "
            "could gain at most. It never ships."
            + (f" Evaluation time: {whole['seconds']} s" + (f" ({info['machine']})" if info.get("machine") else "")
               + "." if whole.get("seconds") is not None else "")

@@ -66,8 +66,8 @@ class ModelSetting:
 
 
 RUNTIME_VARIANTS = {
-    "model_phase_init": {"phase_init": True},        # starting phases from the phase initializer
-    "model_zero_phase": {"phase_init": False},       # every starting phase zero (the shipped default, spelled out)
+    "model_phase_init": {"phase_init": True},        # starting phases from the phase initializer (the shipped default)
+    "model_zero_phase": {"phase_init": False},       # every starting phase zero (the shipped default before)
     "model_one_scale": {"time_scales": (1.0,)},      # no timing candidates: the network's own timing
 }
 """Model methods that differ from the shipped runtime in one FillOptions setting (name -> ModelSetting fields)."""

@@ -35,7 +35,7 @@ from .phase_sources import PHASE_SOURCES
 
 MOVING_M = 1.0
 BASELINES = ("interp", "bezier")
-DEFAULT_METHODS = ("model", "model_phase_init", "model_one_scale", "oracle_phase", "interp", "bezier")
+DEFAULT_METHODS = ("model", "model_zero_phase", "model_one_scale", "oracle_phase", "interp", "bezier")
 KNOWN_METHODS = tuple(PHASE_SOURCES) + BASELINES
 
 
