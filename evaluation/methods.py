@@ -58,6 +58,7 @@ class ModelSetting:
     bidirectional: bool = True
     pure: bool = False
     phase_init: bool = FillOptions().phase_init      # True: starting phases from the phase initializer
+    foot_ik: bool = True                             # False: no foot IK and no floor pass (GapRequest.foot_ik)
     time_scales: tuple = FillOptions().time_scales   # (1.0,): the network's own timing only
 
     def options(self) -> FillOptions:
@@ -69,6 +70,7 @@ RUNTIME_VARIANTS = {
     "model_phase_init": {"phase_init": True},        # starting phases from the phase initializer (the shipped default)
     "model_zero_phase": {"phase_init": False},       # every starting phase zero (the shipped default before)
     "model_one_scale": {"time_scales": (1.0,)},      # no timing candidates: the network's own timing
+    "model_no_ik": {"foot_ik": False},               # no foot IK, no floor pass
 }
 """Model methods that differ from the shipped runtime in one FillOptions setting (name -> ModelSetting fields)."""
 
@@ -115,7 +117,7 @@ def run_model(inbetweener, w: Windows, setting: ModelSetting, on_frames=None, ch
     initial_phases: (S, 61, C, 3) starting phases per window, or None (all zero, the runtime's default).
     """
     options = setting.options()
-    reqs = requests_for(w, setting.history, foot_ik=not setting.pure, initial_phases=initial_phases)
+    reqs = requests_for(w, setting.history, foot_ik=setting.foot_ik and not setting.pure, initial_phases=initial_phases)
     rot, hips, done = [], [], 0
     for c0 in range(0, len(reqs), chunk):
         part = reqs[c0:c0 + chunk]

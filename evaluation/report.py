@@ -24,6 +24,8 @@ COLUMNS = (  # (header, mode, method)
     ("zero phase cold", "cold_start", "model_zero_phase"),
     ("one time scale", "history", "model_one_scale"),
     ("one time scale cold", "cold_start", "model_one_scale"),
+    ("no IK", "history", "model_no_ik"),
+    ("no IK cold", "cold_start", "model_no_ik"),
     ("oracle phase", "history", "oracle_phase"),
     ("oracle phase cold", "cold_start", "oracle_phase"),
     ("interp", "history", "interp"),

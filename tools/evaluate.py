@@ -54,11 +54,13 @@ MODEL_METHODS = {  # JSON name -> (model key, bi-directional control, pure rollo
     "model_phase_init": ("main", True, False),   # with the phase initializer (methods.RUNTIME_VARIANTS)
     "model_zero_phase": ("main", True, False),   # zero starting phases (methods.RUNTIME_VARIANTS)
     "model_one_scale": ("main", True, False),    # no timing candidates (methods.RUNTIME_VARIANTS)
+    "model_no_ik": ("main", True, False),        # no foot IK and no floor pass (methods.RUNTIME_VARIANTS)
     # starting phases from phase_sources.PHASE_SOURCES (never ships)
 }
 ALL_METHODS = ("model", "interp", "bezier", "model_no_bidir", "model_no_phase")
 """The default methods; ``model_pure`` (no landing correction, no foot IK) and ``oracle_phase`` run when asked for."""
-KNOWN_METHODS = ALL_METHODS + ("model_pure", "oracle_phase", "model_phase_init", "model_zero_phase", "model_one_scale")
+KNOWN_METHODS = ALL_METHODS + ("model_pure", "oracle_phase", "model_phase_init", "model_zero_phase", "model_one_scale",
+                               "model_no_ik")
 
 
 def shown_path(path) -> str | None:

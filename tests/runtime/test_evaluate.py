@@ -1,6 +1,8 @@
 """tools/evaluate.py on the test fixtures and on synthetic takes with known answers (tiny real model)."""
 from __future__ import annotations
 
+import dataclasses
+
 import json
 import math
 import re
@@ -74,6 +76,20 @@ def test_requests_use_the_context_as_history():
     np.testing.assert_array_equal(r.target_hips_pos, take.hips_pos[65])
     assert r.duration_s == pytest.approx(16 / 30)
     assert methods.requests_for(w, history=False)[1].history_local_rot is None
+
+
+def test_the_no_ik_method_is_the_runtime_without_foot_ik(tiny):
+    """model_no_ik: the same rollout with GapRequest.foot_ik off (no foot IK, no floor pass)."""
+    take = data.take_from_bvh(FIXTURES / "walk.bvh")
+    w = data.make_windows([take], 30)
+    no_ik = methods.ModelSetting("main", history=True, **methods.RUNTIME_VARIANTS["model_no_ik"])
+    rot, hips = methods.run_model(tiny, w, no_ik)
+    reqs = [dataclasses.replace(r, foot_ik=False) for r in methods.requests_for(w, history=True)]
+    expected = tiny.fill(reqs, 30.0)
+    np.testing.assert_allclose(rot, np.stack([r.local_rot for r in expected]), atol=1e-12)
+    np.testing.assert_allclose(hips, np.stack([r.hips_pos for r in expected]), atol=1e-12)
+    with_ik, _ = methods.run_model(tiny, w, methods.ModelSetting("main", history=True))
+    assert np.abs(with_ik - rot).max() > 1e-3
 
 
 # ---------------------------------------------------------------- the JSON
