@@ -28,6 +28,7 @@ from .rollout import DT, rollout
 from .floor_clamp import keep_above_floor
 from .phase_init import PhaseInitializer, path_beside
 from .session import DEFAULT_THREADS, ModelSession
+from .short_gaps import interpolation_share, toward_interpolation
 from .skeleton import FPS, SKELETON
 from .types import FillOptions, GapRequest, GapResult
 
@@ -128,6 +129,8 @@ class Inbetweener:
             contacts = np.zeros((0, len(SKELETON.contact_joints)))
         else:
             rot, hips, contacts = r["rot"], r["hips"], r["contacts"]
+            share = interpolation_share(K, opts.short_gap_interp, opts.short_gap_frames)
+            rot, hips = toward_interpolation(rot, hips, times, (c.q0, c.p0, c.q1, c.p1), c.duration, share)
             if opts.landing:
                 rot, hips = land(rot, hips, times, c.q0, c.p0, c.q1, c.p1, c.duration, opts.landing_window_s, FPS)
             if c.foot_ik:

@@ -66,6 +66,9 @@ class FillOptions:
     path_pulls_root: bool = True        # tau also pulls the character root onto the path (tau = 1: on it) and
     #                                     the Hips' ground position toward its root-relative (ego) prediction;
     #                                     False = the reference (tau only edits the trajectory the model sees)
+    short_gap_interp: float = 0.9       # share of the keys' interpolation mixed into gaps of at most
+    short_gap_frames: tuple = (5, 10)   # short_gap_frames[0] generated 30 Hz frames, none from the second on
+    #                                     (model_runtime/short_gaps.py); 0 = the network's motion only
     landing: bool = True                # remove the residual at both keys
     landing_window_s: float = 0.4       # ease-in length of the landing correction at each key
     ik_fade_s: float = 0.2              # foot IK fades out over this time before the target / after the start
