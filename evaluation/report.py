@@ -160,8 +160,9 @@ def markdown(results: dict, images: dict[str, str], info: dict, summary: str) ->
         + (f"; no-phase ablation: `{info['model_no_phase']}`" if info.get("model_no_phase") else
            "; no-phase ablation: not evaluated (no model)") + ". "
         f"Evaluation time: {info.get('seconds', '?')} s ({info.get('machine', '')})."
-        + "".join(f" Added later: {', '.join(m for ms in add['methods'].values() for m in ms)} "
-                  f"({add['seconds']} s)." for add in info.get("added", []))
+        + "".join(f" Added later: {', '.join(m for ms in add['methods'].values() for m in ms)}"
+                  + (f" at N = {', '.join(map(str, add['lengths']))}" if add.get("lengths") else "")
+                  + f" ({add['seconds']} s)." for add in info.get("added", []))
         + (f" **Quick look only: at most {info['limit']} windows per length.**" if info.get("limit") else ""),
         "",
         "## Summary",

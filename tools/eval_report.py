@@ -125,22 +125,26 @@ def run(a, draw_strip: bool = True) -> tuple[dict, dict, str]:
 
 
 def add_to_saved(saved: dict, results: dict, info: dict) -> dict:
-    """Merge the methods of a later run into saved results (same model files, lengths and limit)."""
+    """Merge the methods of a later run into saved results (same model files and limit; its lengths all among
+    the saved ones): a method run at only some lengths replaces the saved numbers at those lengths (a runtime
+    change that only touches them)."""
     for key in ("model", "model_no_phase", "limit"):
         if saved["info"].get(key) != info.get(key):
             raise SystemExit(f"eval_report: --add-to-json: {key} differs from the saved run "
                              f"({saved['info'].get(key)!r} vs {info.get(key)!r}); rerun everything instead")
     for mode, res in results.items():
         old = saved["results"][mode]
-        if set(old["lengths"]) != set(res["lengths"]):
-            raise SystemExit("eval_report: --add-to-json: other transition lengths than the saved run")
+        if not set(res["lengths"]) <= set(old["lengths"]):
+            raise SystemExit("eval_report: --add-to-json: transition lengths the saved run does not have")
         new = [m for m in res["methods"] if m not in ("interp", "bezier")]
         for n, entry in res["lengths"].items():
             old["lengths"][n].update({m: entry[m] for m in new if m in entry})
         old["methods"] = old["methods"] + [m for m in new if m not in old["methods"]]
+    lengths = sorted({int(n) for r in results.values() for n in r["lengths"]})
+    every = sorted({int(n) for n in next(iter(saved["results"].values()))["lengths"]})
     saved["info"].setdefault("added", []).append(
         {"methods": {mode: r["methods"] for mode, r in results.items()}, "seconds": info["seconds"],
-         "machine": info["machine"]})
+         "machine": info["machine"], **({"lengths": lengths} if lengths != every else {})})
     return saved
 
 

@@ -245,3 +245,24 @@ def test_report_tables_come_from_the_json(tmp_path, fixture_folder, tiny_model):
     assert cells[:6] == ["15", str(h["windows"]), f"{h['model']['L2P']:.3f}", f"{c['model']['L2P']:.3f}",
                          f"{h['model_no_bidir']['L2P']:.3f}", f"{c['model_no_bidir']['L2P']:.3f}"]
     assert cells[-2:] == [f"{h['interp']['L2P']:.3f}", f"{h['bezier']['L2P']:.3f}"]
+
+
+def test_a_later_run_at_some_lengths_replaces_only_those():
+    """eval_report --add-to-json --lengths 5: the methods rerun at N = 5 replace the saved numbers there only,
+    and the page says so; a length the saved run lacks is refused."""
+    from tools import eval_report
+
+    def run(methods, lengths, value):
+        return {"methods": methods, "lengths": {str(n): {m: {"L2Q": value} for m in methods} for n in lengths}}
+
+    info = {"model": "m.onnx", "model_no_phase": None, "limit": None, "seconds": 1, "machine": "x"}
+    saved = {"info": dict(info), "results": {"history": run(["model", "interp"], (5, 30), 1.0)}}
+    later = {"history": run(["model"], (5,), 2.0)}
+    merged = eval_report.add_to_saved(saved, later, dict(info, seconds=3))
+    lengths = merged["results"]["history"]["lengths"]
+    assert lengths["5"]["model"]["L2Q"] == 2.0 and lengths["30"]["model"]["L2Q"] == 1.0
+    assert lengths["5"]["interp"]["L2Q"] == 1.0
+    assert merged["info"]["added"] == [{"methods": {"history": ["model"]}, "seconds": 3, "machine": "x",
+                                        "lengths": [5]}]
+    with pytest.raises(SystemExit, match="lengths"):
+        eval_report.add_to_saved(merged, {"history": run(["model"], (60,), 3.0)}, dict(info))
