@@ -127,9 +127,9 @@ def test_no_hover_no_sink_over_the_gap(addon, quality_model, kind, fmt, tmp_path
 
 @pytest.mark.needs_model
 @pytest.mark.xfail(strict=True, reason=(
-    "known limitation: on every frame within 1 cm is not reached; measured stance foot up to +1.2 to +2.1 cm "
-    "(in the last ~8 frames, where the foot IK fades out before the standing key) and down to -1.3 cm, mesh "
-    "lowest vertex down to -0.8 to -3.1 cm (planted toes pitched below the rest pose's level)"))
+    "known limitation: on every frame within 1 cm is not reached; measured stance foot up to +1.0 to +2.3 cm "
+    "(a planted foot 5-9 frames before the standing key that the leg cannot reach down to: the hips ride too "
+    "high) and down to -1.0 cm, mesh lowest vertex down to -0.8 to -2.8 cm"))
 @pytest.mark.parametrize("kind, fmt", CASES, ids=IDS)
 def test_stance_foot_and_mesh_on_the_keys_floor_every_frame(addon, quality_model, kind, fmt, tmp_path):
     stance, mesh = _gap(kind, fmt, quality_model, tmp_path)
