@@ -21,8 +21,8 @@ import numpy as np
 
 from . import floor as floor_heights
 from . import quat
-from .ik import axis_angle_matrix, leg_ik
-from .kinematics import unit
+from .ik import leg_ik
+from .kinematics import axis_angle_matrix, unit
 from .quat import cross
 from .skeleton import LEG_CHAINS, SKELETON
 

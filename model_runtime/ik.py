@@ -1,10 +1,9 @@
 """Foot IK from the predicted contacts (docs/features.md §Foot IK): analytic two-bone leg IK + foot locking.
 
-Post-pass over a generated 30 Hz motion. A foot whose smoothed contact is above the
-threshold is locked where it planted (its ankle's world position; with a floor, at the
-height that puts the foot's lowest part on it); when the contact ends, the lock's
-offset decays smoothly. The IK is faded out near both keys (zero on
-the two frames next to each key) so the landing conditions still hold.
+Post-pass over a generated 30 Hz motion. Where each planted foot is held (heel and toe locks, the heel
+pivot, the held heading) is planned by :mod:`.foot_lock`; this module turns the legs to put the feet
+there. The IK is faded out near both keys (zero on the two frames next to each key) so the landing
+conditions still hold.
 """
 from __future__ import annotations
 
@@ -12,24 +11,18 @@ import numpy as np
 
 from . import floor as floor_heights
 from . import quat
-from .kinematics import unit
+from .foot_lock import plan_locks
+from .kinematics import axis_angle_matrix, unit
 from .quat import cross
 from .skeleton import LEG_CHAINS, SKELETON
 
 FOOT_CONTACTS = tuple(SKELETON.contact_joints.index(c[2]) for c in LEG_CHAINS)
 """Index into the 5 contacts of each leg chain's ankle (Foot_L, Foot_R)."""
-
-
-def axis_angle_matrix(axis, angle):
-    """Rodrigues rotation matrices (..., 3, 3) for unit axes (..., 3) and angles (...)."""
-    x, y, z = axis[..., 0], axis[..., 1], axis[..., 2]
-    c, s = np.cos(angle), np.sin(angle)
-    C = 1.0 - c
-    return np.stack([
-        np.stack([c + x * x * C, x * y * C - z * s, x * z * C + y * s], -1),
-        np.stack([y * x * C + z * s, c + y * y * C, y * z * C - x * s], -1),
-        np.stack([z * x * C - y * s, z * y * C + x * s, c + z * z * C], -1),
-    ], -2)
+BALLS = tuple(SKELETON.children(c[2])[0] for c in LEG_CHAINS)
+"""The Toes joint (the ball of the foot) of each leg chain (L, R)."""
+LEG_LENGTHS = np.array([np.linalg.norm(SKELETON.offsets[c[1]]) + np.linalg.norm(SKELETON.offsets[c[2]])
+                        for c in LEG_CHAINS])
+"""Thigh + shin (m) of each leg chain (L, R)."""
 
 
 def _acos(x):
@@ -78,101 +71,88 @@ def two_bone_ik(a, b, c, target, Ra, Rb, bend_hint, eps=1e-4):
     return r20 @ Ra, r20 @ r1 @ Rb
 
 
-def lock_targets(ankle, contact, threshold=0.5, release=0.5, max_offset=0.2, planted_y=None):
-    """Ankle targets from contacts: locked while contact > threshold, offset decaying by ``release``/frame after.
-
-    A lock further than ``max_offset`` metres from the foot (the model moves the foot: its contact was wrong)
-    is released too. ankle (K, F, 3) ankle world positions, contact (K, F) smoothed contacts -> targets (K, F, 3).
-    planted_y (K, F): height a locked ankle is held at (its foot on the floor); None: where it planted.
-    """
-    out = np.empty_like(np.asarray(ankle, dtype=np.float64))
-    locked = np.zeros(ankle.shape[1], bool)
-    blocked = np.zeros(ankle.shape[1], bool)
-    lock = np.zeros(ankle.shape[1:])
-    offset = np.zeros(ankle.shape[1:])
-    for t in range(len(ankle)):
-        contact_on = contact[t] > threshold
-        too_far = locked & (np.linalg.norm(lock - ankle[t], axis=-1) > max_offset)
-        blocked = (blocked | too_far) & contact_on        # released until this contact ends
-        on = contact_on & ~blocked
-        start = on & ~locked
-        lock[start] = ankle[t][start] + offset[start]      # plant where the foot is shown now
-        if planted_y is not None:
-            lock[on, 1] = planted_y[t][on]
-        offset = np.where(on[:, None], lock - ankle[t], offset * (1.0 - release))
-        out[t] = ankle[t] + offset
-        locked = on
-    return out
-
-
-def reachable_targets(hip, ankle, targets, lengths, knee=0.9):
-    """Targets (..., 3) a leg reaches exactly (within max(knee * length, its current hip-ankle distance)):
-    an unreachable target keeps its height and slides horizontally toward the ankle until reachable, so a
-    lock left behind by the moving hips lets the foot slide on the floor instead of lifting it off.
-    hip, ankle, targets (..., 3); lengths (...) thigh + shin."""
-    k = np.maximum(knee * lengths, np.linalg.norm(ankle - hip, axis=-1))
-    dy = targets[..., 1] - hip[..., 1]
-    r2 = np.maximum(k ** 2 - dy ** 2, 0.0)
-    u = (ankle - hip)[..., [0, 2]]
-    v = (targets - ankle)[..., [0, 2]]
-    a = np.sum(v * v, -1)
-    b = 2.0 * np.sum(u * v, -1)
-    c = np.sum(u * u, -1) - r2
-    root = (-b + np.sqrt(np.maximum(b * b - 4.0 * a * c, 0.0))) / np.maximum(2.0 * a, 1e-12)
-    alpha = np.where(c <= 0.0, np.clip(root, 0.0, 1.0), 0.0)
-    out = np.array(targets, dtype=np.float64, copy=True)
-    inside = np.linalg.norm(targets - hip, axis=-1) <= k
-    slid = ankle[..., [0, 2]] + alpha[..., None] * v
-    out[..., 0] = np.where(inside, targets[..., 0], slid[..., 0])
-    out[..., 2] = np.where(inside, targets[..., 2], slid[..., 1])
-    return out
-
-
 def fade_weights(times, duration, fade_s, guard_frames=2, dt=1.0 / 30.0):
     """(K,) IK weight: 0 on the ``guard_frames`` next to each key, smooth-step ramps of ``fade_s`` inside."""
+    w_in, w_out = fade_sides(times, duration, fade_s, guard_frames, dt)
+    return w_in * w_out
+
+
+def fade_sides(times, duration, fade_s, guard_frames=2, dt=1.0 / 30.0):
+    """The two factors (K,), (K,) of :func:`fade_weights`: the fade in after the start key, and the fade out
+    before the target key."""
     t = np.asarray(times, np.float64)
     t_in = (guard_frames + 0.5) * dt
     t_out = duration - (guard_frames + 0.5) * dt
     L = max(fade_s, dt)
     a = np.clip((t - t_in) / L, 0.0, 1.0)
     b = np.clip((t_out - t) / L, 0.0, 1.0)
-    s = lambda x: x * x * (3.0 - 2.0 * x)  # noqa: E731
-    w = s(a) * s(b)
-    w[(t < t_in) | (t > t_out)] = 0.0
-    return w
+    s = lambda x: np.where(x > 0.0, x * x * (3.0 - 2.0 * x), 0.0)  # noqa: E731
+    return s(a), s(b)
+
+
+KEY_PLANTED = 0.02
+"""A key's foot whose lowest part is within this (m) of the floor, with the network's contact on next to the
+key, is planted there: its lock is carried on from the key's own foot (``plan_locks(start=...)``)."""
+ANCHOR_MIN_FRAMES = 16
+"""Generated frames a gap needs for the locks carried on from the keys (the fade next to the keys reaches 1
+only from there on): shorter gaps keep the fade, and stay close to the interpolation of the keys
+(docs/features.md §Short gaps), which holds a planted foot well already."""
 
 
 def apply_foot_ik(local_rot, hips_pos, contacts, times, duration, root_fwd, fade_s=0.2, threshold=0.5,
-                  release=0.5, max_offset=0.2, floor=None):
+                  release=0.5, max_offset=0.2, floor=None, keys=None):
     """Foot-locking leg IK over a motion: local_rot (K, J, 4), hips (K, 3), contacts (K, 5), times (K,),
     root_fwd (K, 3) facing (the knee's bend hint). Returns a new local_rot (K, J, 4); Hips untouched.
-    floor: canonical floor height (``floor.keys_floor``) the locked feet stand on; None: no floor."""
+    floor: canonical floor height (``floor.keys_floor``) the locked feet stand on; None: no floor.
+    keys: ((local_rot (J, 4), hips (3,)) of the start key, same of the target key) or None.
+
+    Heel and toe locks and the heel pivot: :mod:`.foot_lock`. The IK fades out next to each key
+    (:func:`fade_weights`), except for a foot planted at that key (:data:`KEY_PLANTED`): it is held where the
+    key has it, from the key until its lock ends, so it does not slide into or out of the key."""
     K = len(local_rot)
     if K == 0:
         return local_rot
     wp, wr = quat.fk(local_rot, hips_pos, SKELETON.offsets, SKELETON.parents)
     chains = np.array(LEG_CHAINS)                      # (2, 3) hip, knee, ankle
-    ankle = wp[:, chains[:, 2]]                        # (K, 2, 3)
+    hip, ankle, ball = wp[:, chains[:, 0]], wp[:, chains[:, 2]], wp[:, list(BALLS)]   # (K, 2, 3)
     foot_c = contacts[:, list(FOOT_CONTACTS)]
     planted_y = None
     if floor is not None:
-        toes = wp[:, [SKELETON.children(c[2])[0] for c in LEG_CHAINS], 1]
-        planted_y = floor_heights.planted_ankle_heights(ankle[..., 1], toes, floor)
-    targets = lock_targets(ankle, foot_c, threshold, release, max_offset, planted_y)
-    if floor is not None:
-        lengths = np.array([np.linalg.norm(SKELETON.offsets[c[1]]) + np.linalg.norm(SKELETON.offsets[c[2]])
-                            for c in LEG_CHAINS])
-        targets = reachable_targets(wp[:, chains[:, 0]], ankle, targets, np.broadcast_to(lengths, ankle.shape[:2]))
-    w = fade_weights(times, duration, fade_s)
-    targets = ankle + (targets - ankle) * w[:, None, None]
-    move = np.linalg.norm(targets - ankle, axis=-1) > 1e-7          # (K, 2)
+        planted_y = floor_heights.planted_ankle_heights(ankle[..., 1], ball[..., 1], floor)
+    start, end = _planted_keys(keys, floor, foot_c, threshold) if K >= ANCHOR_MIN_FRAMES else (None, None)
+    ball_y = None if floor is None else floor + floor_heights.STANCE_TOE_HEIGHT
+    locks = plan_locks(hip, ankle, ball, foot_c, LEG_LENGTHS, planted_y, threshold, release, max_offset,
+                       ball_y=ball_y, start=start, end=end)
+    w_in, w_out = fade_sides(times, duration, fade_s)
+    w = np.where(locks.from_start, 1.0, w_in[:, None]) * np.where(locks.onto_end, 1.0, w_out[:, None])   # (K, 2)
+    targets = ankle + (locks.ankle - ankle) * w[..., None]
+    turn = locks.foot_turn(w)                                                           # (K, 2, 3, 3)
+    move = (np.linalg.norm(targets - ankle, axis=-1) > 1e-7) | (np.abs(locks.pitch * w) > 1e-7) | \
+        (np.abs(locks.yaw * w) > 1e-7)
     if not np.any(move):
         return local_rot
-    return leg_ik(local_rot, wp, wr, targets, move, root_fwd)
+    return leg_ik(local_rot, wp, wr, targets, move, root_fwd, turn)
 
 
-def leg_ik(local_rot, wp, wr, targets, move, root_fwd):
-    """Both legs' hip and knee turned so each ankle reaches its target, the foot's world rotation kept.
+def _planted_keys(keys, floor, contact, threshold):
+    """``plan_locks`` start states (ankle (2, 3), ball (2, 3), planted (2,)) of the start key and the target key,
+    or None without keys or a floor. A foot is planted at a key when its lowest part is within
+    :data:`KEY_PLANTED` of the floor and the network's contact next to that key is on."""
+    if keys is None or floor is None or len(contact) == 0:
+        return None, None
+    out = []
+    for (q, p), c in zip(keys, (contact[0], contact[-1]), strict=True):
+        kp = quat.fk(np.asarray(q, np.float64)[None], np.asarray(p, np.float64)[None], SKELETON.offsets,
+                     SKELETON.parents)[0][0]
+        a, b = kp[[c_[2] for c_ in LEG_CHAINS]], kp[list(BALLS)]
+        low = floor_heights.foot_clearance(a[:, 1], b[:, 1]) <= floor + KEY_PLANTED
+        out.append((a, b, low & (c > threshold)))
+    return out[0], out[1]
+
+
+def leg_ik(local_rot, wp, wr, targets, move, root_fwd, foot_turn=None):
+    """Both legs' hip and knee turned so each ankle reaches its target, the foot's world rotation kept
+    (or turned by ``foot_turn`` (K, 2, 3, 3), world rotations applied to it; None: kept).
 
     local_rot (K, J, 4) with its FK world positions wp (K, J, 3) and rotations wr (K, J, 4); targets (K, 2, 3)
     ankle targets (L, R); move (K, 2) which legs to solve; root_fwd (K, 3) facing (the knee's bend hint).
@@ -186,7 +166,9 @@ def leg_ik(local_rot, wp, wr, targets, move, root_fwd):
     Rp = R[:, [SKELETON.parents[h] for h in chains[:, 0]]]          # parents of the hip joints
     L_hip = np.swapaxes(Rp, -1, -2) @ Ra2
     L_knee = np.swapaxes(Ra2, -1, -2) @ Rb2
-    L_foot = np.swapaxes(Rb2, -1, -2) @ Rc                          # keep the foot's world rotation
+    if foot_turn is not None:
+        Rc = foot_turn @ Rc
+    L_foot = np.swapaxes(Rb2, -1, -2) @ Rc                          # the foot's world rotation (kept or turned)
     out = np.array(local_rot, copy=True)
     for col, L in zip(range(3), (L_hip, L_knee, L_foot), strict=False):
         q = quat.from_matrix(L)

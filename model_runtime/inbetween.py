@@ -136,7 +136,8 @@ class Inbetweener:
             if c.foot_ik:
                 ground = _keys_floor(c)
                 rot = apply_foot_ik(rot, hips, contacts, times, c.duration, r["root_fwd"], opts.ik_fade_s,
-                                    opts.ik_threshold, opts.ik_release, opts.ik_max_offset, ground)
+                                    opts.ik_threshold, opts.ik_release, opts.ik_max_offset, ground,
+                                    keys=((c.q0, c.p0), (c.q1, c.p1)))
                 if ground is not None:      # the floor wins over the landing's smoothness next to a key
                     rot = keep_above_floor(rot, hips, r["root_fwd"], ground)
         key_c = [motion.contact_labels(quat.fk(q, p, SKELETON.offsets, SKELETON.parents)[0][None],

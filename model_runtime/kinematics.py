@@ -145,3 +145,15 @@ def local_from_world(world_R: np.ndarray) -> np.ndarray:
     out[..., 0, :, :] = world_R[..., 0, :, :]
     out[..., 1:, :, :] = np.swapaxes(world_R[..., PARENTS[1:], :, :], -1, -2) @ world_R[..., 1:, :, :]
     return out
+
+
+def axis_angle_matrix(axis, angle):
+    """Rodrigues rotation matrices (..., 3, 3) for unit axes (..., 3) and angles (...)."""
+    x, y, z = axis[..., 0], axis[..., 1], axis[..., 2]
+    c, s = np.cos(angle), np.sin(angle)
+    C = 1.0 - c
+    return np.stack([
+        np.stack([c + x * x * C, x * y * C - z * s, x * z * C + y * s], -1),
+        np.stack([y * x * C + z * s, c + y * y * C, y * z * C - x * s], -1),
+        np.stack([z * x * C - y * s, z * y * C + x * s, c + z * z * C], -1),
+    ], -2)

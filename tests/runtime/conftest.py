@@ -165,10 +165,28 @@ def floor_held_legs(res, req, frames) -> list[int]:
             for j in (chain[0], chain[1], chain[2], TOES[side])]
 
 
+def planted_into_key_legs(res, req, frames, key: int) -> list[int]:
+    """Joints of the legs whose ball (Toes joint) stays within 1 mm (horizontally) of where the key has it on
+    ``frames`` (indices into the result), with foot IK on: the foot IK holds a foot planted at a key there
+    (docs/features.md §Foot IK), and the held foot wins over the landing's continuation into the key."""
+    from model_runtime import quat
+    from model_runtime.floor_clamp import TOES
+    from model_runtime.skeleton import LEG_CHAINS, SKELETON
+    if not req.foot_ik:
+        return []
+    q, p = ((req.start_local_rot, req.start_hips_pos), (req.target_local_rot, req.target_hips_pos))[key]
+    kp = quat.fk(np.asarray(q, float)[None], np.asarray(p, float)[None], SKELETON.offsets, SKELETON.parents)[0][0]
+    wp = quat.fk(res.local_rot[frames], res.hips_pos[frames], SKELETON.offsets, SKELETON.parents)[0]
+    off = np.linalg.norm((wp[:, TOES] - kp[list(TOES)])[..., [0, 2]], axis=-1)      # (frames, 2)
+    return [j for side, chain in enumerate(LEG_CHAINS) if np.all(off[:, side] <= 1e-3)
+            for j in (chain[0], chain[1], chain[2], TOES[side])]
+
+
 def residuals_at_keys(res, req):
     """Largest |vector part| of the rotation residual and |position residual| at the start and target keys,
-    continuing the returned frames one step (30 fps) to each key. The legs :func:`floor_held_legs` names on
-    the two frames next to a key are left out of that key's rotation residual."""
+    continuing the returned frames one step (30 fps) to each key. The legs :func:`floor_held_legs` or
+    :func:`planted_into_key_legs` names on the two frames next to a key are left out of that key's rotation
+    residual."""
     from model_runtime import landing, quat
     q0 = quat.normalize(np.asarray(req.start_local_rot, float))
     q1 = quat.normalize(np.asarray(req.target_local_rot, float))
@@ -181,9 +199,9 @@ def residuals_at_keys(res, req):
         return np.max(np.abs(quat.hemisphere(quat.mul(a[keep], quat.conj(b[keep])))[..., 1:]))
 
     p = res.hips_pos
-    return (rot_err(q1, c_end, floor_held_legs(res, req, [-2, -1])),
+    return (rot_err(q1, c_end, floor_held_legs(res, req, [-2, -1]) + planted_into_key_legs(res, req, [-2, -1], 1)),
             np.max(np.abs(2 * p[-1] - p[-2] - req.target_hips_pos)),
-            rot_err(q0, c_start, floor_held_legs(res, req, [0, 1])),
+            rot_err(q0, c_start, floor_held_legs(res, req, [0, 1]) + planted_into_key_legs(res, req, [0, 1], 0)),
             np.max(np.abs(2 * p[0] - p[1] - req.start_hips_pos)))
 
 

@@ -61,28 +61,6 @@ def test_two_bone_ik_saturates_smoothly_out_of_reach(walk_takes):
         prev = c2
 
 
-def test_lock_holds_a_planted_foot_then_releases_smoothly():
-    K = 12
-    ankle = np.zeros((K, 1, 3))
-    ankle[:, 0, 0] = np.arange(K) * 0.01                 # the model slides the foot 1 cm per frame
-    contact = np.zeros((K, 1))
-    contact[2:6] = 0.9
-    tgt = ik.lock_targets(ankle, contact, threshold=0.5, release=0.5)
-    np.testing.assert_allclose(tgt[:2], ankle[:2])
-    np.testing.assert_allclose(tgt[2:6, 0, 0], 0.02)      # planted where it touched down
-    off = tgt[6:, 0, 0] - ankle[6:, 0, 0]
-    np.testing.assert_allclose(off, (0.02 - 0.05) * 0.5 ** np.arange(1, K - 5))   # offset halves each frame
-
-
-def test_lock_is_released_when_the_model_moves_the_foot_away():
-    K = 40
-    ankle = np.zeros((K, 1, 3))
-    ankle[:, 0, 2] = np.arange(K) * 0.02
-    tgt = ik.lock_targets(ankle, np.ones((K, 1)), max_offset=0.2)
-    assert np.max(np.linalg.norm(tgt - ankle, axis=-1)) <= 0.2 + 0.02 + 1e-9
-    np.testing.assert_allclose(tgt[-1], ankle[-1], atol=1e-3), "released until the contact ends"
-
-
 def test_fade_is_zero_next_to_the_keys():
     t = np.arange(1, 60) / 30
     w = ik.fade_weights(t, 2.0, 0.2)

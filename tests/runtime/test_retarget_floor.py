@@ -10,7 +10,6 @@ import pytest
 from model_runtime import motion, quat, rigs
 from model_runtime.floor import (STANCE_ANKLE_HEIGHT, STANCE_TOE_HEIGHT, TOE_FORWARD_LOCAL, foot_clearance,
                                  keys_floor)
-from model_runtime.ik import reachable_targets
 from model_runtime.retarget import Retargeter, RigRest
 from model_runtime.rigs import RigGeometry
 from model_runtime.skeleton import SKELETON
@@ -78,19 +77,6 @@ def test_keys_floor_is_where_standing_keys_stand():
     lifted = keys + np.array([0.0, 0.2, 0.0])            # both keys in the air: no floor to hold the feet on
     assert keys_floor(lifted) is None
     assert keys_floor(keys + np.array([0.0, 0.03, 0.0])) == pytest.approx(floor + 0.03)   # a raised floor
-
-
-def test_unreachable_lock_slides_at_its_height():
-    hip = np.array([[0.0, 0.9, 0.0]])
-    ankle = np.array([[0.0, 0.1, 0.1]])
-    lengths = np.array([0.8])
-    near = np.array([[0.0, 0.12, 0.15]])                  # reachable: unchanged
-    np.testing.assert_array_equal(reachable_targets(hip, ankle, near, lengths), near)
-    far = np.array([[0.0, 0.1, -0.5]])                    # a lock left 50 cm behind the hips
-    out = reachable_targets(hip, ankle, far, lengths)
-    reach = max(0.9 * 0.8, float(np.linalg.norm(ankle - hip)))
-    assert out[0, 1] == far[0, 1] and out[0, 0] == 0.0
-    assert np.linalg.norm(out - hip) == pytest.approx(reach) and ankle[0, 2] > out[0, 2] > far[0, 2]
 
 
 def _rig(kind: str, y_up: bool):

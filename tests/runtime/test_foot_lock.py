@@ -1,0 +1,182 @@
+"""Where the planted feet are held: heel and toe locks, the held heading, the heel pivot, the release."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from model_runtime.foot_lock import FLAT_DROP, FREE, HEEL, RELEASE_SPEED, TOE, heel_pivot, plan_locks
+
+LEG = np.array([0.8, 0.8])
+FOOT = 0.1175                      # the training skeleton's ankle -> ball length
+
+
+def _foot(K, pitch_deg=0.0, heading_deg=0.0):
+    """(K, 2, 3) ankle -> ball vectors of a foot pitched down by FLAT_DROP (flat) plus ``pitch_deg`` toes up."""
+    drop = np.arcsin(FLAT_DROP / FOOT) + np.radians(pitch_deg)
+    h = np.radians(np.broadcast_to(heading_deg, (K,)))
+    v = FOOT * np.stack([np.cos(drop) * np.sin(h), np.full(K, np.sin(drop)), np.cos(drop) * np.cos(h)], -1)
+    return np.repeat(v[:, None], 2, axis=1)
+
+
+def _ball(locks, ankle, ball):
+    """The ball where the locks put it: the ankle target plus the turned network foot."""
+    turn = locks.foot_turn(np.ones(len(ankle)))
+    return locks.ankle + np.einsum("ksij,ksj->ksi", turn, ball - ankle)
+
+
+def _walk(K, speed=0.01, hip_height=0.6):
+    ankle = np.zeros((K, 2, 3))
+    ankle[..., 1] = 0.117
+    ankle[..., 0, 0], ankle[..., 1, 0] = 0.1, -0.1
+    ankle[..., 2] = (np.arange(K) * speed)[:, None]       # the network slides the feet forward
+    hip = ankle + np.array([0.0, hip_height, 0.0])
+    hip[..., 1] = hip_height
+    return hip, ankle
+
+
+def test_heel_lock_holds_the_planted_ankle_then_releases_smoothly():
+    K = 12
+    hip, ankle = _walk(K)
+    ball = ankle + _foot(K, pitch_deg=25.0)              # toes up: the heel has struck, the ball is not down
+    contact = np.zeros((K, 2))
+    contact[2:6] = 0.9
+    locks = plan_locks(hip, ankle, ball, contact, LEG)
+    assert np.all(locks.mode[2:6] == HEEL) and np.all(locks.mode[6:] == FREE)
+    np.testing.assert_allclose(locks.ankle[:2], ankle[:2])
+    np.testing.assert_allclose(locks.ankle[2:6, :, 2], 0.02)     # planted where it touched down
+    off = locks.ankle[6:, 0, 2] - ankle[6:, 0, 2]
+    frames = max(1 / 0.5, 0.03 / RELEASE_SPEED)            # the release takes offset / RELEASE_SPEED frames
+    x = np.clip(np.arange(1, K - 5) / frames, 0.0, 1.0)
+    np.testing.assert_allclose(off, (0.02 - 0.05) * (1.0 - x * x * (3.0 - 2.0 * x)), atol=1e-12)   # a smooth step
+    assert np.all(off[int(np.ceil(frames)) - 1:] == 0.0) and off[0] < 0.0
+    assert np.max(np.abs(np.diff(np.r_[0.02 - 0.05, off]))) <= 1.5 * RELEASE_SPEED + 1e-12
+
+
+def test_a_flat_foot_is_held_at_its_ball_and_its_heel_rolls_up():
+    K = 16
+    hip, ankle = _walk(K, speed=0.0)
+    hip[..., 2] = (np.arange(K) * 0.005)[:, None]        # the body moves on over the planted feet
+    pitch = np.r_[np.zeros(6), np.linspace(0.0, -30.0, K - 6)]    # the network rolls the heel up (toes down)
+    foot = np.stack([_foot(1, p)[0] for p in pitch])
+    ball = ankle[:1] + _foot(1)                          # the network's ball stays where it is
+    ankle = ball - foot
+    ball = np.repeat(ball, K, axis=0)
+    ball[6:, :, 2] += np.linspace(0.0, 0.03, K - 6)[:, None]     # ... but slides it 3 cm while rolling
+    ankle[6:, :, 2] += np.linspace(0.0, 0.03, K - 6)[:, None]
+    contact = np.zeros((K, 2))
+    contact[:8] = 0.9                                    # the heel's contact ends as it lifts
+    locks = plan_locks(hip, ankle, ball, contact, LEG)
+    held = _ball(locks, ankle, ball)
+    assert np.all(locks.mode == TOE), "a flat foot is held at its ball, and stays held while the ball is down"
+    np.testing.assert_allclose(held, np.broadcast_to(held[:1], held.shape), atol=1e-9)
+    assert np.all(np.diff(locks.ankle[:, 0, 1])[6:] > 0), "the heel rises"
+
+
+def test_a_planted_foot_the_hips_leave_behind_lifts_its_heel_instead_of_sliding():
+    K = 30
+    hip, ankle = _walk(K, speed=0.01, hip_height=0.817)   # the network slides its feet along under the hips
+    ball = ankle + _foot(K)
+    locks = plan_locks(hip, ankle, ball, np.ones((K, 2)), LEG, max_offset=0.5)
+    held = _ball(locks, ankle, ball)
+    np.testing.assert_allclose(held, np.broadcast_to(held[:1], held.shape), atol=1e-9)
+    reach = np.maximum(0.9 * LEG, np.linalg.norm(ankle - hip, axis=-1))
+    dist = np.linalg.norm(locks.ankle - hip, axis=-1)
+    assert np.all(dist <= reach + 1e-9)
+    assert locks.pitch[-1, 0] > np.radians(10) and np.all(np.diff(locks.pitch[:, 0]) >= -1e-12)
+
+
+def test_heel_pivot_meets_the_reach_in_closed_form():
+    rng = np.random.default_rng(0)
+    n = 2000
+    hip = np.array([0.0, 0.9, 0.0]) + rng.normal(0.0, 0.05, (n, 3))
+    ball = np.c_[rng.uniform(-0.4, 0.1, n), np.full(n, 0.04), rng.normal(0.0, 0.05, n)]
+    heel = np.tile([-0.09, 0.075, 0.0], (n, 1))
+    reach = np.full(n, 0.85)
+    pitch, axis = heel_pivot(hip, ball, heel, reach, np.radians(60.0))
+    c, s = np.cos(pitch)[:, None], np.sin(pitch)[:, None]
+    ankle = ball + heel * c + np.cross(axis, heel) * s
+    before = np.linalg.norm(ball + heel - hip, axis=-1)
+    after = np.linalg.norm(ankle - hip, axis=-1)
+    inside = before <= reach
+    assert np.all(pitch[inside] == 0.0)
+    tries = np.radians(np.linspace(0.0, 60.0, 601))[:, None, None]
+    swung = ball + heel * np.cos(tries) + np.cross(axis, heel) * np.sin(tries)   # (601, n, 3)
+    closest = np.linalg.norm(swung - hip, axis=-1).min(axis=0)
+    solvable = ~inside & (closest < reach - 1e-4)
+    assert solvable.sum() > 100
+    np.testing.assert_allclose(after[solvable], reach[solvable], atol=1e-9)
+    assert np.all(pitch[solvable] <= np.radians(60.0))
+    assert np.all(after[~inside] <= np.maximum(closest[~inside], reach[~inside]) + 1e-6), "as close as it gets"
+    assert np.all(ankle[~inside, 1] > ball[~inside, 1] + heel[~inside, 1] - 1e-12), "the heel goes up"
+
+
+def test_lock_is_released_when_the_network_moves_the_foot_away():
+    K = 40
+    hip, ankle = _walk(K, speed=0.02)
+    ball = ankle + _foot(K, pitch_deg=25.0)
+    locks = plan_locks(hip, ankle, ball, np.ones((K, 2)), LEG, max_offset=0.2)
+    assert np.max(np.linalg.norm(locks.ankle - ankle, axis=-1)) <= 0.2 + 0.02 + 1e-9
+    np.testing.assert_allclose(locks.ankle[-1], ankle[-1], atol=1e-3), "released until the contact ends"
+
+
+@pytest.mark.parametrize("planted", [0.09, 0.13])
+def test_a_heel_lock_stands_at_the_planted_height(planted):
+    K = 8
+    hip, ankle = _walk(K)
+    ball = ankle + _foot(K, pitch_deg=25.0)
+    locks = plan_locks(hip, ankle, ball, np.ones((K, 2)), LEG, planted_y=np.full((K, 2), planted))
+    np.testing.assert_allclose(locks.ankle[..., 1], planted)
+
+
+def _key(ankle, ball, planted=(True, True)):
+    return np.asarray(ankle, float), np.asarray(ball, float), np.asarray(planted, bool)
+
+
+def test_a_foot_planted_at_the_start_key_is_held_where_the_key_has_it():
+    K = 20
+    hip, ankle = _walk(K, speed=0.004)                  # the network's planted feet creep forward
+    ankle[:, :, 2] += 0.03                              # ... from 3 cm ahead of where the key has them
+    ankle[12:, :, 1] += (np.arange(K - 12)[:, None] + 1) * 0.03   # then the network lifts the feet
+    ball = ankle + _foot(K)
+    key_ankle = ankle[0] - np.array([0.0, 0.0, 0.03])
+    key_ball = key_ankle + _foot(1)[0]
+    contact = np.ones((K, 2))
+    contact[12:] = 0.0
+    locks = plan_locks(hip, ankle, ball, contact, LEG, start=_key(key_ankle, key_ball))
+    held = _ball(locks, ankle, ball)
+    np.testing.assert_allclose(held[:12], np.broadcast_to(key_ball, (12, 2, 3)), atol=1e-9)
+    assert np.all(locks.from_start[:12]) and not np.any(locks.onto_end)
+    free = locks.ankle[12:] - ankle[12:]
+    assert np.linalg.norm(free[-1]) < 1e-12, "released afterwards"
+    steps = np.linalg.norm(np.diff((held - ball)[10:, :, [0, 2]], axis=0), axis=-1)
+    assert np.all(steps <= 1.5 * RELEASE_SPEED + 1e-9), "the release does not snap"
+
+
+def test_the_last_lock_is_moved_onto_the_end_keys_foot_with_a_smooth_approach():
+    K = 30
+    hip, ankle = _walk(K, speed=0.0)
+    ball = ankle + _foot(K)
+    contact = np.zeros((K, 2))
+    contact[18:] = 1.0                                   # the last step plants at frame 18
+    key_ball = ball[-1] + np.array([0.0, 0.0, 0.05])     # the key has that foot 5 cm further on
+    key_ankle = key_ball - _foot(1)[0]
+    locks = plan_locks(hip, ankle, ball, contact, LEG, end=_key(key_ankle, key_ball))
+    held = _ball(locks, ankle, ball)
+    np.testing.assert_allclose(held[18:], np.broadcast_to(key_ball, (12, 2, 3)), atol=1e-9)
+    assert np.all(locks.onto_end[18:]) and not np.any(locks.onto_end[:18 - 5])
+    steps = np.linalg.norm(np.diff(held[:19], axis=0), axis=-1)
+    assert steps.max() <= 1.5 * RELEASE_SPEED + 1e-9, "the shift is spread over the approach"
+    assert steps.max() > 0.0
+
+
+def test_a_foot_planted_through_the_whole_gap_moves_from_one_key_to_the_other_without_a_jump():
+    K = 24
+    hip, ankle = _walk(K, speed=0.0)
+    ball = ankle + _foot(K)
+    start = _key(ankle[0], ball[0])
+    end = _key(ankle[0] + [0.0, 0.0, 0.04], ball[0] + [0.0, 0.0, 0.04])
+    locks = plan_locks(hip, ankle, ball, np.ones((K, 2)), LEG, start=start, end=end)
+    held = _ball(locks, ankle, ball)
+    assert np.all(locks.from_start) and np.all(locks.onto_end)
+    z = held[:, 0, 2] - ball[0, 0, 2]
+    assert 0.0 < z[0] < 0.004 and 0.036 < z[-1] < 0.04 and np.all(np.diff(z) > 0), "a smooth step across the gap"
