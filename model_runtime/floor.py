@@ -6,6 +6,7 @@ canonical floor the model was trained on.
     foot_clearance(ankle_y, toe_y) -> (..., 2)   how far each foot's lowest part is above the canonical floor
     keys_floor(key_world_positions) -> float | None   the floor the keys stand on (canonical height)
     planted_ankle_heights(ankle_y, toe_y, floor) -> (..., 2)  ankle heights that put each foot on that floor
+    toe_tip_directions(toes_rot) -> (..., 2, 3); toe_tip_heights(ball_y, toes_rot) -> (..., 2)   the toe tips
 
 The rig's rest pose stands with its feet flat on its floor.  Its rest ankles (the Foot joints) map to
 :data:`STANCE_ANKLE_HEIGHT`, where the training skeleton's ankles are while its feet are planted, and its
@@ -83,3 +84,16 @@ def keys_floor(key_positions) -> float | None:
 def planted_ankle_heights(ankle_y, toe_y, floor: float):
     """(..., 2) ankle heights that move each foot vertically until its lowest part is on ``floor``."""
     return np.asarray(ankle_y) - (foot_clearance(ankle_y, toe_y) - floor)
+
+
+def toe_tip_directions(toes_rot):
+    """World rotation matrices (..., 2, 3, 3) of the Toes joints (L, R) -> unit directions (..., 2, 3) from the
+    ball to the tips of the toes (:data:`TOE_FORWARD_LOCAL` in each joint's frame)."""
+    d = np.einsum("...sij,sj->...si", toes_rot, np.asarray(TOE_FORWARD_LOCAL))
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def toe_tip_heights(ball_y, toes_rot):
+    """Heights (..., 2) of the tips of the toes, :data:`TOE_LENGTH` from the balls at heights ball_y (..., 2)
+    along :func:`toe_tip_directions` of the Toes joints' world rotation matrices (..., 2, 3, 3)."""
+    return np.asarray(ball_y) + TOE_LENGTH * toe_tip_directions(toes_rot)[..., 1]

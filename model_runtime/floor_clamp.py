@@ -74,7 +74,7 @@ def _hinged_knees(local_rot, weight):
 def _flex_toes(local_rot, wp, wr, floor):
     R = quat.to_matrix(wr)
     R_toes = R[:, TOES]                                                      # (K, 2, 3, 3)
-    tip = unit(np.einsum("ksij,sj->ksi", R_toes, np.asarray(floor_heights.TOE_FORWARD_LOCAL)))   # (K, 2, 3)
+    tip = floor_heights.toe_tip_directions(R_toes)                         # (K, 2, 3)
     ball_y = wp[:, TOES, 1]
     lowest = np.clip((floor + floor_heights.STANCE_TOE_HEIGHT - ball_y) / floor_heights.TOE_LENGTH, -1.0, 1.0)
     angle = np.arcsin(lowest) - np.arcsin(np.clip(tip[..., 1], -1.0, 1.0))  # raise the tips by this much
@@ -87,7 +87,7 @@ def _flex_toes(local_rot, wp, wr, floor):
     R_feet = R[:, [SKELETON.parents[t] for t in TOES]]
     q = quat.from_matrix(np.swapaxes(R_feet, -1, -2) @ turned)
     old = local_rot[:, TOES]
-    q = np.where(np.sum(q * old, -1, keepdims=True) < 0, -q, q)
+    q = quat.align(q, old)
     out = np.array(local_rot, copy=True)
     out[:, TOES] = np.where(bend[..., None], q, old)
     return out

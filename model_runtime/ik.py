@@ -173,6 +173,6 @@ def leg_ik(local_rot, wp, wr, targets, move, root_fwd, foot_turn=None):
     for col, L in zip(range(3), (L_hip, L_knee, L_foot), strict=False):
         q = quat.from_matrix(L)
         old = local_rot[:, chains[:, col]]
-        q = np.where(np.sum(q * old, -1, keepdims=True) < 0, -q, q)
+        q = quat.align(q, old)
         out[:, chains[:, col]] = np.where(move[..., None], q, old)
     return out

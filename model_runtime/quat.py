@@ -93,6 +93,11 @@ def hemisphere(q: np.ndarray) -> np.ndarray:
     return np.where(q[..., :1] < 0, -q, q)
 
 
+def align(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """q (..., 4) sign-flipped where needed to lie in the same hemisphere as ref (..., 4) (dot >= 0)."""
+    return np.where(np.sum(q * ref, axis=-1, keepdims=True) < 0, -q, q)
+
+
 def unroll(q: np.ndarray, axis: int = 0) -> np.ndarray:
     """Remove sign flips along a time axis so neighbours have positive dot products."""
     q = np.moveaxis(np.array(q, dtype=np.float64, copy=True), axis, 0)

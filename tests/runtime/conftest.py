@@ -157,8 +157,7 @@ def floor_held_legs(res, req, frames) -> list[int]:
         return []
     wp, wr = quat.fk(res.local_rot[frames], res.hips_pos[frames], SKELETON.offsets, SKELETON.parents)
     clear = floor.foot_clearance(wp[:, FOOT_JOINTS, 1], wp[:, TOES, 1])
-    tip = np.einsum("ksij,sj->ksi", quat.to_matrix(wr)[:, TOES], np.asarray(floor.TOE_FORWARD_LOCAL))
-    tips = wp[:, TOES, 1] + floor.TOE_LENGTH * tip[..., 1] / np.linalg.norm(tip, axis=-1)
+    tips = floor.toe_tip_heights(wp[:, TOES, 1], quat.to_matrix(wr)[:, TOES])
     held = (clear <= ground + 1e-4) | (tips <= ground + floor.STANCE_TOE_HEIGHT + 1e-4)   # at the floor, or below
     #                                                                      it where the leg could not reach
     return [j for side, chain in enumerate(LEG_CHAINS) if held[:, side].any()

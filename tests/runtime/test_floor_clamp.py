@@ -23,10 +23,7 @@ def _motion(take):
 def _feet(q, hips):
     """Clearance (K, 2) of ankle or ball above the canonical floor, toe-tip heights (K, 2), ankles (K, 2, 3)."""
     wp, wr = quat.fk(q, hips, SKELETON.offsets, SKELETON.parents)
-    R = quat.to_matrix(wr)[:, TOES]
-    tip = np.einsum("ksij,sj->ksi", R, np.asarray(floor.TOE_FORWARD_LOCAL))
-    tip /= np.linalg.norm(tip, axis=-1, keepdims=True)
-    tips = wp[:, TOES, 1] + floor.TOE_LENGTH * tip[..., 1]
+    tips = floor.toe_tip_heights(wp[:, TOES, 1], quat.to_matrix(wr)[:, TOES])
     return floor.foot_clearance(wp[:, FOOT_JOINTS, 1], wp[:, TOES, 1]), tips, wp[:, FOOT_JOINTS]
 
 

@@ -62,3 +62,15 @@ def test_mirrored_local_rotations_look_like_the_other_side(walk):
         a = quat.normalize(quat.hemisphere(m.local_rot[:, j]).mean(0))
         b = quat.normalize(quat.hemisphere(walk.local_rot[:, j]).mean(0))
         assert np.degrees(quat.angle_between(a, b)) < 30.0, name
+
+
+def test_align_flips_only_quaternions_in_the_other_hemisphere():
+    rng = np.random.default_rng(3)
+    q = quat.normalize(rng.normal(size=(64, 4)))
+    ref = quat.normalize(rng.normal(size=(64, 4)))
+    out = quat.align(q, ref)
+    assert np.all(np.sum(out * ref, -1) >= 0.0)
+    flipped = np.sum(q * ref, -1) < 0
+    np.testing.assert_array_equal(out[flipped], -q[flipped])
+    np.testing.assert_array_equal(out[~flipped], q[~flipped])
+    assert 0 < flipped.sum() < len(q)
