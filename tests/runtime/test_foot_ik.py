@@ -91,13 +91,28 @@ def _skate(results, grounds):
     return np.array(out)
 
 
+def _capture_skate(gaps, grounds, length):
+    """Foot skate (cm/frame) of the capture over the generated frames of each gap (start + 1 .. start + length - 1)."""
+    out = []
+    for (t, s), g in zip(gaps, grounds, strict=True):
+        q = quat.normalize(t["std_local_rot"][s + 1:s + length].astype(float))
+        wp = quat.fk(q, t["std_world_pos"][s + 1:s + length, 0].astype(float), SKELETON.offsets, SKELETON.parents)[0]
+        out.append(foot_skate(wp, ground=g))
+    return np.array(out)
+
+
 @pytest.mark.needs_model
-def test_ik_reduces_foot_skate_on_validation_walks(model, walk_takes, key_request):
+def test_ik_brings_foot_skate_within_one_and_a_half_times_the_captures_on_validation_walks(model, walk_takes,
+                                                                                          key_request):
     gaps = [(t, s) for t in walk_takes for s in (10, 70) if s + 60 < len(t["std_local_rot"])]
     reqs = [key_request(t, s, 60) for t, s in gaps]
     grounds = [float(t["std_world_pos"][:, list(TOE_JOINTS), 1].min()) for t, _ in gaps]
     with_ik = _skate(model.fill(reqs, 30.0), grounds)
     without = _skate(model.fill([dataclasses.replace(r, foot_ik=False) for r in reqs], 30.0), grounds)
-    print(f"foot skate with IK {with_ik.mean():.3f}, without {without.mean():.3f} cm/frame")
+    capture = _capture_skate(gaps, grounds, 60)
+    print(f"foot skate with IK {with_ik.mean():.3f}, without {without.mean():.3f}, capture {capture.mean():.3f} "
+          "cm/frame")
     assert with_ik.mean() < without.mean(), (f"skate with IK {with_ik.mean():.3f} vs without "
                                              f"{without.mean():.3f} cm/frame; per gap {with_ik} vs {without}")
+    assert with_ik.mean() <= 1.5 * capture.mean(), (f"skate with IK {with_ik.mean():.3f} vs the capture's "
+                                                    f"{capture.mean():.3f} cm/frame")
