@@ -27,13 +27,13 @@ Canonical world frame: Y up, metres; K generated frames, legs (L, R).
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
+from .floor import STANCE_ANKLE_HEIGHT, STANCE_TOE_HEIGHT
 from .kinematics import axis_angle_matrix, unit
 from .motion import CONTACT_SPEED
-from .floor import STANCE_ANKLE_HEIGHT, STANCE_TOE_HEIGHT
-from .quat import cross
 from .skeleton import SKELETON, TOE_JOINTS
 
 UP = np.array([0.0, 1.0, 0.0])
@@ -78,40 +78,27 @@ class FootLocks:
         return _foot_turns(self.axis, self.pitch * w, self.yaw * w)
 
 
-def heel_pivot(hip, ball, heel_vec, reach, max_pitch):
-    """Pitch (...) in radians, 0..max_pitch, that brings the ankle ``ball + heel_vec`` (rotated up about the
-    ball, about ``axis``) to within ``reach`` of the hip; the axis (..., 3) is horizontal, across the foot.
-
-    hip, ball, heel_vec (..., 3) (heel_vec: ball -> ankle); reach (...). Solved in closed form: the rotated
-    ankle is ball + heel_vec cos t + (axis x heel_vec) sin t, and its squared distance to the hip is
-    |d|^2 + f^2 + a cos t + b sin t with d = ball - hip, f = |heel_vec|."""
-    axis = cross(heel_vec * np.array([1.0, 0.0, 1.0]), np.broadcast_to(UP, heel_vec.shape))
-    n = np.linalg.norm(axis, axis=-1, keepdims=True)
-    axis = np.where(n > 1e-9, axis / np.maximum(n, 1e-12), [1.0, 0.0, 0.0])
-    w = cross(axis, heel_vec)
-    d = ball - hip
-    f2 = np.sum(heel_vec * heel_vec, -1)
-    a = 2.0 * np.sum(d * heel_vec, -1)
-    b = 2.0 * np.sum(d * w, -1)
-    c = reach ** 2 - np.sum(d * d, -1) - f2
-    far = a > c                                           # at pitch 0 the ankle is out of reach
-    r = np.maximum(np.hypot(a, b), 1e-12)
-    phi = np.arctan2(b, a)
-    s = np.arccos(np.clip(c / r, -1.0, 1.0))
-    t = np.mod(phi + s, 2.0 * np.pi)                      # the first crossing going up from 0
-    t = np.where(c / r < -1.0, phi + np.pi, t)            # never reachable: as close as pitching allows
-    return np.where(far, np.clip(t, 0.0, max_pitch), 0.0), axis
-
-
 def _heading(v):
     """Heading (...) in radians of the horizontal part of v (..., 3): atan2(x, z)."""
     return np.arctan2(v[..., 0], v[..., 2])
 
 
+def _norm(v):
+    """|v| over the last axis (np.linalg.norm without its overhead: this runs per frame)."""
+    return np.sqrt(np.sum(v * v, axis=-1))
+
+
+def _cross(a, b):
+    """a x b over the last axis of (..., 3) arrays."""
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], -1)
+
+
 def _rotate(axis, angle, v):
     """v (..., 3) rotated about unit ``axis`` (..., 3) by ``angle`` (...) (Rodrigues)."""
     c, s = np.cos(angle)[..., None], np.sin(angle)[..., None]
-    return v * c + cross(axis, v) * s + axis * np.sum(axis * v, -1, keepdims=True) * (1.0 - c)
+    return v * c + _cross(axis, v) * s + axis * np.sum(axis * v, -1, keepdims=True) * (1.0 - c)
 
 
 def plan_locks(hip, ankle, ball, contact, lengths, planted_y=None, threshold=0.5, release=0.5, max_offset=0.2,
@@ -129,96 +116,168 @@ def plan_locks(hip, ankle, ball, contact, lengths, planted_y=None, threshold=0.5
     After a lock ends, its offset and foot turn go to zero with a smooth step over max(1 / ``release``,
     offset / :data:`RELEASE_SPEED`) frames. -> :class:`FootLocks`."""
     K = len(ankle)
-    out_ankle = np.array(ankle, dtype=np.float64, copy=True)
+    ankle, ball, hip = (np.asarray(x, np.float64) for x in (ankle, ball, hip))
+    out_ankle = np.array(ankle, copy=True)
     out_axis = np.zeros((K, 2, 3))
     out_axis[..., 0] = 1.0
     out_angle = np.zeros((K, 2))
     out_yaw = np.zeros((K, 2))
     out_mode = np.zeros((K, 2), int)
-    mode = np.zeros(2, int)
-    blocked = np.zeros(2, bool)
-    heel = np.zeros((2, 3))        # the held ankle (heel lock)
-    toe = np.zeros((2, 3))         # the held ball (toe lock)
-    toe_ref = np.zeros(2)          # the network's ball height when the toe lock began
-    offset = np.zeros((2, 3))      # target - network ankle, decaying while free
-    axis = out_axis[0].copy()
-    angle = np.zeros(2)
-    anchored = np.zeros(2, bool)
     out_full = np.zeros((K, 2), bool)
-    rel = (np.zeros((2, 3)), np.zeros(2))                 # offset and pitch when the last lock ended
-    rel_n = np.zeros(2)                                   # frames since then
-    rel_len = np.ones(2)                                  # frames the release takes
-    if start is not None and K:
-        s_ankle, s_ball, planted = (np.asarray(x) for x in start)
-        flat = (s_ball[:, 1] - s_ankle[:, 1]) <= FLAT_DROP + toe_lift
-        mode = np.where(planted, np.where(flat, TOE, HEEL), FREE)
-        heel, toe = np.array(s_ankle, np.float64), np.array(s_ball, np.float64)
-        toe_ref = np.minimum(s_ball[:, 1], ball[0, :, 1])
-        anchored = np.asarray(planted, bool).copy()
-    for t in range(K):
-        a_t, b_t = ankle[t], ball[t]
-        foot = b_t - a_t                                   # the network's ankle -> ball (2, 3)
-        contact_on = contact[t] > threshold
-        # which lock holds this frame
-        prev = mode.copy()
-        if t:
-            shown = out_ankle[t - 1] + _rotate(axis, angle, ball[t - 1] - ankle[t - 1])   # the ball last frame
-        else:
-            shown = b_t
-        held_toe = np.where((prev == TOE)[:, None], toe, shown)
-        too_far = (((prev == HEEL) & (np.linalg.norm(heel - a_t, axis=-1) > max_offset))
-                   | ((prev == TOE) & (np.linalg.norm(toe - b_t, axis=-1) > max_offset)))
-        blocked = (blocked | too_far) & contact_on        # released until this contact ends
-        flat = (b_t[:, 1] - a_t[:, 1]) <= FLAT_DROP + toe_lift      # the ball is down: hold it, not the heel
-        rolling = (prev != FREE) & ~too_far & (b_t[:, 1] <= toe_ref + toe_lift)   # the ball not lifted yet
-        fast = np.linalg.norm(a_t - ankle[t - 1], axis=-1) > begin_step if t else np.zeros(2, bool)
-        new = np.where(contact_on & ~blocked & ((prev != FREE) | ~fast), np.where(flat | (prev == TOE), TOE, HEEL),
-                       FREE)
-        new = np.where(~contact_on & rolling & ((prev == TOE) | flat), TOE, new)
-        toe_ref = np.where((new == TOE) & (prev != TOE), b_t[:, 1], toe_ref)
-        # the held points
-        start_heel = (new == HEEL) & (prev != HEEL)
-        heel[start_heel] = (a_t + offset)[start_heel]      # plant where the foot is shown now
-        if planted_y is not None:
-            heel[new == HEEL, 1] = planted_y[t][new == HEEL]
-        start_toe = (new == TOE) & (prev != TOE)
-        toe[start_toe] = held_toe[start_toe]
-        if ball_y is not None:
-            toe[start_toe, 1] = ball_y
-        # unpivoted targets and the pivot
-        target = np.where((new == HEEL)[:, None], heel, np.where((new == TOE)[:, None], toe - foot, a_t + offset))
-        pivot_ball = np.where((new == TOE)[:, None], toe, target + foot)
-        reach = np.maximum(knee * lengths, np.linalg.norm(a_t - hip[t], axis=-1))
-        pitch, p_axis = heel_pivot(hip[t], pivot_ball, target - pivot_ball, reach, max_pitch)
-        final = pivot_ball + _rotate(p_axis, pitch, target - pivot_ball)
-        lost = (new != FREE) & (np.linalg.norm(final - hip[t], axis=-1) > reach + 1e-6)   # out of reach even
-        new = np.where(lost, FREE, new)                       # pivoted: the hips have left the foot, it lets go
-        blocked |= lost & contact_on
-        # the release
-        locked = new != FREE
-        ends = ~locked & (prev != FREE)
-        if np.any(ends):
-            rel = tuple(np.where(ends.reshape((2,) + (1,) * (x.ndim - 1)), v, x)
-                        for x, v in zip(rel, (offset, angle), strict=True))
-            size = np.maximum(np.linalg.norm(offset, axis=-1), FOOT_LENGTH * np.abs(angle))
-            rel_len = np.where(ends, np.maximum(1.0 / release, size / RELEASE_SPEED), rel_len)
-            rel_n = np.where(ends, 0.0, rel_n)
-        rel_n = rel_n + ~locked
-        x = np.clip(rel_n / rel_len, 0.0, 1.0)
-        left = 1.0 - x * x * (3.0 - 2.0 * x)                  # share of the released lock still applied
-        angle = np.where(locked, pitch, rel[1] * left)
-        axis = np.where(locked[:, None], p_axis, axis)
-        offset = np.where(locked[:, None], final - a_t, rel[0] * left[:, None])
-        final = np.where(locked[:, None], final, a_t + offset)   # free: what is left of the released lock
-        releasing = anchored & ~locked & (left > 0.0)          # a carried-on lock's release stays at full weight
-        anchored &= locked | releasing
-        out_ankle[t], out_axis[t], out_angle[t], out_mode[t] = final, axis, angle, new
-        out_full[t] = anchored
-        mode = new
+    # what does not depend on the locks, for every frame at once
+    contact_on = np.asarray(contact) > threshold
+    flat = (ball[..., 1] - ankle[..., 1]) <= FLAT_DROP + toe_lift       # the ball is down: hold it, not the heel
+    fast = np.zeros((K, 2), bool)
+    fast[1:] = _norm(np.diff(ankle, axis=0)) > begin_step
+    reach = np.maximum(knee * np.asarray(lengths, np.float64), _norm(ankle - hip))
+    for leg in range(2):
+        first = None
+        if start is not None and K and bool(np.asarray(start[2])[leg]):
+            s_ankle, s_ball = np.asarray(start[0], np.float64)[leg], np.asarray(start[1], np.float64)[leg]
+            first = (s_ankle, s_ball, s_ball[1] - s_ankle[1] <= FLAT_DROP + toe_lift)
+        _plan_leg(ankle[:, leg], ball[:, leg], hip[:, leg], contact_on[:, leg], flat[:, leg], fast[:, leg],
+                  reach[:, leg], None if planted_y is None else np.broadcast_to(planted_y, (K, 2))[:, leg],
+                  ball_y, first, release, max_offset, toe_lift, max_pitch,
+                  (out_ankle[:, leg], out_axis[:, leg], out_angle[:, leg], out_mode[:, leg], out_full[:, leg]))
     short = ~np.all(out_mode[:KEY_RUN] != FREE, axis=0)      # carried on from the key for too few frames to hold
     out_full[:, short] = False                                                  # the key: the fade applies
     locks = FootLocks(out_ankle, unit(out_axis), out_angle, out_yaw, out_mode, out_full, np.zeros((K, 2), bool))
     return locks if end is None else _onto_end_key(locks, ankle, ball, end, release)
+
+
+def _plan_leg(ankle, ball, hip, contact_on, flat, fast, reach, planted_y, ball_y, first, release, max_offset,
+              toe_lift, max_pitch, out):
+    """One leg of :func:`plan_locks`, frame by frame in plain Python floats (the locks are sequential, and
+    numpy's per-call cost dominates on 3-vectors). ankle, ball, hip (K, 3); contact_on, flat, fast (K,) bool;
+    reach (K,); planted_y (K,) or None; ball_y float or None; first: (ankle, ball, flat) of a planted start
+    pose or None; out: (ankle (K, 3), axis (K, 3), pitch (K,), mode (K,), full (K,)) written in place."""
+    o_ankle, o_axis, o_angle, o_mode, o_full = out
+    A, B, H = ankle.tolist(), ball.tolist(), hip.tolist()
+    mode, blocked, toe_ref = FREE, False, 0.0
+    heel, toe, offset, axis, angle = [0.0] * 3, [0.0] * 3, [0.0] * 3, [1.0, 0.0, 0.0], 0.0
+    rel_off, rel_ang, rel_n, rel_len = [0.0] * 3, 0.0, 0.0, 1.0
+    anchored = False
+    if first is not None:
+        mode = TOE if first[2] else HEEL
+        heel, toe = list(map(float, first[0])), list(map(float, first[1]))
+        toe_ref = min(float(first[1][1]), B[0][1]) if len(B) else float(first[1][1])
+        anchored = True
+    prev_final = None
+    for t in range(len(A)):
+        a, b, h = A[t], B[t], H[t]
+        foot = _sub(b, a)
+        prev = mode
+        shown = _add(prev_final, _rot(axis, angle, _sub(B[t - 1], A[t - 1]))) if t else b   # the ball last frame
+        held_toe = toe if prev == TOE else shown
+        too_far = ((prev == HEEL and _dist(heel, a) > max_offset) or (prev == TOE and _dist(toe, b) > max_offset))
+        on = bool(contact_on[t])
+        blocked = (blocked or too_far) and on             # released until this contact ends
+        rolling = prev != FREE and not too_far and b[1] <= toe_ref + toe_lift      # the ball not lifted yet
+        new = FREE
+        if on and not blocked and (prev != FREE or not fast[t]):
+            new = TOE if (flat[t] or prev == TOE) else HEEL
+        if not on and rolling and (prev == TOE or flat[t]):
+            new = TOE
+        if new == TOE and prev != TOE:
+            toe_ref = b[1]
+        # the held points
+        if new == HEEL:
+            if prev != HEEL:
+                heel = _add(a, offset)                    # plant where the foot is shown now
+            if planted_y is not None:
+                heel = [heel[0], float(planted_y[t]), heel[2]]
+        if new == TOE and prev != TOE:
+            toe = list(held_toe)
+            if ball_y is not None:
+                toe[1] = float(ball_y)
+        # unpivoted target and the pivot
+        pitch, p_axis = angle, axis
+        if new == FREE:
+            final = _add(a, offset)
+        else:
+            target = heel if new == HEEL else _sub(toe, foot)
+            pivot_ball = toe if new == TOE else _add(target, foot)
+            back = _sub(target, pivot_ball)
+            pitch, p_axis = heel_pivot(h, pivot_ball, back, float(reach[t]), max_pitch)
+            final = _add(pivot_ball, _rot(p_axis, pitch, back))
+            if _dist(final, h) > reach[t] + 1e-6:         # out of reach even pivoted: the hips have left the
+                new = FREE                                # foot, it lets go
+                blocked = blocked or on
+        # the release
+        locked = new != FREE
+        if not locked and prev != FREE:
+            rel_off, rel_ang = offset, angle
+            size = max(_length(offset), FOOT_LENGTH * abs(angle))
+            rel_len, rel_n = max(1.0 / release, size / RELEASE_SPEED), 0.0
+        if locked:
+            angle, axis, offset = pitch, p_axis, _sub(final, a)
+        else:
+            rel_n += 1.0
+            x = min(max(rel_n / rel_len, 0.0), 1.0)
+            left = 1.0 - x * x * (3.0 - 2.0 * x)          # share of the released lock still applied
+            angle, offset = rel_ang * left, [v * left for v in rel_off]
+            final = _add(a, offset)
+            anchored = anchored and left > 0.0            # a carried-on lock's release stays at full weight
+        o_ankle[t], o_axis[t], o_angle[t], o_mode[t], o_full[t] = final, axis, angle, new, anchored
+        prev_final, mode = final, new
+
+
+def _sub(u, v):
+    return [u[0] - v[0], u[1] - v[1], u[2] - v[2]]
+
+
+def _add(u, v):
+    return [u[0] + v[0], u[1] + v[1], u[2] + v[2]]
+
+
+def _dot(u, v):
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
+def _crs(u, v):
+    return [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]]
+
+
+def _length(u):
+    return math.sqrt(_dot(u, u))
+
+
+def _dist(u, v):
+    return _length(_sub(u, v))
+
+
+def _rot(axis, angle, v):
+    """v rotated about the unit axis by angle (Rodrigues), 3-lists."""
+    c, s = math.cos(angle), math.sin(angle)
+    k = _dot(axis, v) * (1.0 - c)
+    w = _crs(axis, v)
+    return [v[i] * c + w[i] * s + axis[i] * k for i in range(3)]
+
+
+def heel_pivot(hip, ball, heel_vec, reach, max_pitch):
+    """Pitch in radians, 0..max_pitch, that brings the ankle ``ball + heel_vec`` (rotated up about the ball,
+    about ``axis``) to within ``reach`` of the hip; the axis is horizontal, across the foot. -> (pitch, axis).
+
+    hip, ball, heel_vec: 3-sequences (heel_vec: ball -> ankle); reach: float. Solved in closed form: the
+    rotated ankle is ball + heel_vec cos t + (axis x heel_vec) sin t, and its squared distance to the hip
+    is |d|^2 + f^2 + a cos t + b sin t with d = ball - hip, f = |heel_vec|."""
+    axis = _crs([heel_vec[0], 0.0, heel_vec[2]], [0.0, 1.0, 0.0])
+    n = _length(axis)
+    axis = [axis[0] / n, axis[1] / n, axis[2] / n] if n > 1e-9 else [1.0, 0.0, 0.0]
+    w = _crs(axis, heel_vec)
+    d = _sub(ball, hip)
+    a = 2.0 * _dot(d, heel_vec)
+    b = 2.0 * _dot(d, w)
+    c = reach * reach - _dot(d, d) - _dot(heel_vec, heel_vec)
+    if a <= c:                                            # in reach at pitch 0
+        return 0.0, axis
+    r = max(math.hypot(a, b), 1e-12)
+    phi = math.atan2(b, a)
+    if c / r < -1.0:                                      # never reachable: as close as pitching allows
+        t = phi + math.pi
+    else:
+        t = (phi + math.acos(min(c / r, 1.0))) % (2.0 * math.pi)
+    return min(max(t, 0.0), max_pitch), axis
 
 
 def _onto_end_key(locks: FootLocks, ankle, ball, end, release) -> FootLocks:

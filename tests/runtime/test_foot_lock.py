@@ -92,7 +92,9 @@ def test_heel_pivot_meets_the_reach_in_closed_form():
     ball = np.c_[rng.uniform(-0.4, 0.1, n), np.full(n, 0.04), rng.normal(0.0, 0.05, n)]
     heel = np.tile([-0.09, 0.075, 0.0], (n, 1))
     reach = np.full(n, 0.85)
-    pitch, axis = heel_pivot(hip, ball, heel, reach, np.radians(60.0))
+    solved = [heel_pivot(h, b, v, r, np.radians(60.0)) for h, b, v, r in zip(hip, ball, heel, reach, strict=True)]
+    pitch = np.array([p for p, _ in solved])
+    axis = np.array([a for _, a in solved])
     c, s = np.cos(pitch)[:, None], np.sin(pitch)[:, None]
     ankle = ball + heel * c + np.cross(axis, heel) * s
     before = np.linalg.norm(ball + heel - hip, axis=-1)
