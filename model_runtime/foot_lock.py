@@ -83,24 +83,6 @@ def _heading(v):
     return np.arctan2(v[..., 0], v[..., 2])
 
 
-def _norm(v):
-    """|v| over the last axis (np.linalg.norm without its overhead: this runs per frame)."""
-    return np.sqrt(np.sum(v * v, axis=-1))
-
-
-def _cross(a, b):
-    """a x b over the last axis of (..., 3) arrays."""
-    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
-    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], -1)
-
-
-def _rotate(axis, angle, v):
-    """v (..., 3) rotated about unit ``axis`` (..., 3) by ``angle`` (...) (Rodrigues)."""
-    c, s = np.cos(angle)[..., None], np.sin(angle)[..., None]
-    return v * c + _cross(axis, v) * s + axis * np.sum(axis * v, -1, keepdims=True) * (1.0 - c)
-
-
 def plan_locks(hip, ankle, ball, contact, lengths, planted_y=None, threshold=0.5, release=0.5, max_offset=0.2,
                toe_lift=0.02, knee=0.9, max_pitch=MAX_PITCH,
                begin_step=BEGIN_STEP, ball_y=None, start=None, end=None) -> FootLocks:
@@ -128,8 +110,8 @@ def plan_locks(hip, ankle, ball, contact, lengths, planted_y=None, threshold=0.5
     contact_on = np.asarray(contact) > threshold
     flat = (ball[..., 1] - ankle[..., 1]) <= FLAT_DROP + toe_lift       # the ball is down: hold it, not the heel
     fast = np.zeros((K, 2), bool)
-    fast[1:] = _norm(np.diff(ankle, axis=0)) > begin_step
-    reach = np.maximum(knee * np.asarray(lengths, np.float64), _norm(ankle - hip))
+    fast[1:] = np.linalg.norm(np.diff(ankle, axis=0), axis=-1) > begin_step
+    reach = np.maximum(knee * np.asarray(lengths, np.float64), np.linalg.norm(ankle - hip, axis=-1))
     for leg in range(2):
         first = None
         if start is not None and K and bool(np.asarray(start[2])[leg]):
@@ -310,12 +292,13 @@ def _onto_end_key(locks: FootLocks, ankle, ball, end, release) -> FootLocks:
             x[r0:] = 1.0
         e = x * x * (3.0 - 2.0 * x)                          # (K,)
         moved = e > 0.0
-        up = np.broadcast_to(UP, (K, 3))
+        spun = axis_angle_matrix(np.broadcast_to(UP, (K, 3)), e * spin)          # (K, 3, 3)
         if heel:                                               # turned about the ankle
             out["ankle"][:, leg] = locks.ankle[:, leg] + e[:, None] * shift
         else:                                                  # turned about the ball
-            out["ankle"][:, leg] = shown + e[:, None] * shift - _rotate(up, e * spin, shown - locks.ankle[:, leg])
-        out["axis"][:, leg] = _rotate(up, e * spin, locks.axis[:, leg])
+            heel_side = np.einsum("kij,kj->ki", spun, shown - locks.ankle[:, leg])
+            out["ankle"][:, leg] = shown + e[:, None] * shift - heel_side
+        out["axis"][:, leg] = np.einsum("kij,kj->ki", spun, locks.axis[:, leg])
         out["yaw"][:, leg] = locks.yaw[:, leg] + e * spin
         out["onto_end"][:, leg] = moved
     return FootLocks(out["ankle"], out["axis"], out["pitch"], out["yaw"], locks.mode, locks.from_start,

@@ -71,15 +71,10 @@ def two_bone_ik(a, b, c, target, Ra, Rb, bend_hint, eps=1e-4):
     return r20 @ Ra, r20 @ r1 @ Rb
 
 
-def fade_weights(times, duration, fade_s, guard_frames=2, dt=1.0 / 30.0):
-    """(K,) IK weight: 0 on the ``guard_frames`` next to each key, smooth-step ramps of ``fade_s`` inside."""
-    w_in, w_out = fade_sides(times, duration, fade_s, guard_frames, dt)
-    return w_in * w_out
-
-
 def fade_sides(times, duration, fade_s, guard_frames=2, dt=1.0 / 30.0):
-    """The two factors (K,), (K,) of :func:`fade_weights`: the fade in after the start key, and the fade out
-    before the target key."""
+    """The IK's fade next to the keys, as two factors (K,), (K,) whose product is the weight: 0 on the
+    ``guard_frames`` next to each key, smooth-step ramps of ``fade_s`` inside; the fade in after the start key
+    and the fade out before the target key (a foot held from or onto a key replaces that key's factor)."""
     t = np.asarray(times, np.float64)
     t_in = (guard_frames + 0.5) * dt
     t_out = duration - (guard_frames + 0.5) * dt
@@ -107,7 +102,7 @@ def apply_foot_ik(local_rot, hips_pos, contacts, times, duration, root_fwd, fade
     keys: ((local_rot (J, 4), hips (3,)) of the start key, same of the target key) or None.
 
     Heel and toe locks and the heel pivot: :mod:`.foot_lock`. The IK fades out next to each key
-    (:func:`fade_weights`), except for a foot planted at that key (:data:`KEY_PLANTED`): it is held where the
+    (:func:`fade_sides`), except for a foot planted at that key (:data:`KEY_PLANTED`): it is held where the
     key has it, from the key until its lock ends, so it does not slide into or out of the key."""
     K = len(local_rot)
     if K == 0:

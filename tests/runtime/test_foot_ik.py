@@ -63,7 +63,7 @@ def test_two_bone_ik_saturates_smoothly_out_of_reach(walk_takes):
 
 def test_fade_is_zero_next_to_the_keys():
     t = np.arange(1, 60) / 30
-    w = ik.fade_weights(t, 2.0, 0.2)
+    w = np.prod(ik.fade_sides(t, 2.0, 0.2), axis=0)
     assert np.all(w[:2] == 0) and np.all(w[-2:] == 0) and np.all(w[10:-10] == 1.0)
     assert np.all((w >= 0) & (w <= 1))
 
