@@ -49,6 +49,7 @@ class CleanRequest:
     foot_ik: bool
     initial_phases: np.ndarray | None = None   # (61, C, 3) (phi, f, A) of frames -30..+30, or None
     style_strength: float = 1.0                # in [0, 1]; the style's one-hot is scaled by it
+    floor_height: float | None = None          # the user's floor (canonical Y, m), or None: the keys' floor
 
 
 def _array(name, value, shape, where, allow_none=False):
@@ -133,7 +134,23 @@ def validate(req: GapRequest, index: int, fps: float, styles: tuple[str, ...], m
     tau = _unit_interval("tau", req.tau, where, "0 = free, 1 = follow the path")
     phases = _initial_phases(req.initial_phases, where)
     return CleanRequest(q0, p0, q1, p1, duration, frames - 1, steps, hq, hp, path, style, tau, bool(req.foot_ik),
-                        phases, strength)
+                        phases, strength, _floor_height(req.floor_height, p0, p1, where))
+
+
+def _floor_height(value, p0, p1, where: str) -> float | None:
+    """The user's floor height (canonical Y, m) checked: a finite number below both keys' Hips, or None."""
+    if value is None:
+        return None
+    try:
+        y = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: floor_height must be a height in metres, got {value!r}") from None
+    if not math.isfinite(y):
+        raise InputError(f"{where}: floor_height must be a finite height in metres, got {value!r}")
+    if y >= min(p0[1], p1[1]):
+        raise InputError(f"{where}: the floor height ({y:.3g} m) is at or above the hips of a key "
+                         f"({min(p0[1], p1[1]):.3g} m); set it at the feet, or turn the floor height off")
+    return y
 
 
 def _unit_interval(name: str, value, where: str, meaning: str) -> float:

@@ -34,7 +34,10 @@ from .types import FillOptions, GapRequest, GapResult
 
 
 def _keys_floor(c) -> float | None:
-    """Canonical floor height the gap's two keys stand on (None when neither stands)."""
+    """Canonical floor height of the gap: the user's (``GapRequest.floor_height``), else the one its two keys
+    stand on (None when neither stands)."""
+    if c.floor_height is not None:
+        return c.floor_height
     keys = [quat.fk(q, p, SKELETON.offsets, SKELETON.parents)[0] for q, p in ((c.q0, c.p0), (c.q1, c.p1))]
     return floor.keys_floor(np.stack(keys))
 

@@ -468,6 +468,12 @@ class Retargeter:
         """(..., 3) internal canonical positions -> Blender world positions."""
         return to_blender((np.asarray(points, dtype=np.float64) - self._lift) / self.scale)
 
+    def height_to_canonical(self, z: float | None) -> float | None:
+        """A Blender world height (Z, e.g. the user's floor) -> the canonical height (Y, m); None stays None."""
+        if z is None:
+            return None
+        return float(self.points_to_canonical(np.array([0.0, 0.0, float(z)]))[1])
+
     @property
     def _lift(self) -> np.ndarray:
         return np.array([0.0, self.floor_offset, 0.0])

@@ -25,6 +25,8 @@ class GapRequest:
     #                                  0 = exactly Auto's motion; ignored for "AUTO"
     tau: float = 0.0                 # 0 = fully autoregressive, 1 = follow `path` (ignored when path is None)
     foot_ik: bool = True
+    floor_height: float | None = None  # canonical height (Y, metres) of the floor the feet stand on; None: the
+    #                                    floor the keys stand on (the lower foot at the keys, floor.keys_floor)
     initial_phases: np.ndarray | None = None  # (61, C, 3) phase manifold of frames -30..+30 around the start key
     #   (or (31, C, 3): frames -30..0, the later keys zero), C = features.PHASE_CHANNELS, per channel
     #   (phi in cycles, f in Hz, A >= 0), the PAE's per-frame layout; None = every phase zero (the default)

@@ -54,6 +54,9 @@ def build_parser(prog: str) -> argparse.ArgumentParser:
     p.add_argument("--tau", type=float, help="path blend 0..1 (default: the object's setting or 0.5)")
     p.add_argument("--path", help="name of a curve object the root should follow")
     p.add_argument("--no-foot-ik", action="store_true", help="turn off the foot IK pass")
+    p.add_argument("--floor-height", type=float, metavar="Z",
+                   help="world height of the floor the feet stand on (default: the object's setting, else the "
+                        "floor the keys stand on)")
     p.add_argument("--sparse", action="store_true",
                    help="few Bezier keys per channel within the tolerances (default: the object's setting)")
     p.add_argument("--model",
@@ -70,6 +73,7 @@ def _settings(obj, args) -> pipeline.InbetweenSettings:
         obj, bpy.context, model_path=args.model, threads=args.threads, style=args.style or None,
         style_strength=args.style_strength, tau=args.tau, path_object=args.path or None,
         foot_ik=False if args.no_foot_ik else None, key_mode="SPARSE" if args.sparse else None,
+        floor_height=args.floor_height,
         frame_range=args.frames or (float("-inf"), float("inf")))
 
 

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import (armature_io, control_rig, control_solver, fcurve_io, gaps, muted_curves, path_sampling, rig_io,
-               rotation_channels, whole_frames)
+from . import (armature_io, control_rig, control_solver, fcurve_io, gaps, muted_curves, path_sampling, rig_geometry,
+               rig_io, rotation_channels, whole_frames)
 from .runtime_bridge import GapRequest, InputError, load_inbetweener, retarget, rigs, skeleton
 
 FOLLOW_POSITION = 0.01   # Blender units
@@ -123,6 +123,7 @@ def _requests(obj, retargeter, names, gap_list, fps, settings, path_world, first
     paths = [None] * len(gap_list)
     if path_world is not None:
         paths = path_sampling.canonical_gap_paths(path_world, retargeter, hips_pos, 64)
+    floor = rig_geometry.canonical_floor(obj, retargeter, settings.floor_height)
     out = []
     for g, (a, b) in enumerate(gap_list):
         history = _history_frames(a, fps, first_key, gap_list)
@@ -134,7 +135,7 @@ def _requests(obj, retargeter, names, gap_list, fps, settings, path_world, first
             target_local_rot=local_rot[2 * g + 1], target_hips_pos=hips_pos[2 * g + 1],
             duration_s=(b - a) / fps, history_local_rot=hist_rot, history_hips_pos=hist_pos,
             path=paths[g], style=settings.style, style_strength=settings.style_strength, tau=settings.tau,
-            foot_ik=settings.foot_ik))
+            foot_ik=settings.foot_ik, floor_height=floor))
     return out
 
 

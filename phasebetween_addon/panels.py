@@ -123,6 +123,11 @@ class PHASEBETWEEN_PT_main(bpy.types.Panel):
             col.prop(props, "tau", slider=True)
             col.prop(props, "path")
             col.prop(props, "foot_ik")
+            row = col.row(align=True)
+            row.prop(props, "use_floor_height", text="Floor")
+            sub = row.row(align=True)
+            sub.active = props.use_floor_height
+            sub.prop(props, "floor_height", text="")
             col.prop(props, "key_mode")
             if props.key_mode == "SPARSE":
                 sub = col.column(align=True)

@@ -12,8 +12,8 @@ from typing import Callable
 
 import numpy as np
 
-from . import (armature_io, control_rig, control_rig_fill, fcurve_io, gaps, muted_curves, path_sampling, rig_io,
-               rotation_channels, safety_checks, sparse_keys, whole_frames)
+from . import (armature_io, control_rig, control_rig_fill, fcurve_io, gaps, muted_curves, path_sampling, rig_geometry,
+               rig_io, rotation_channels, safety_checks, sparse_keys, whole_frames)
 from .runtime_bridge import DEFAULT_THREADS, GapRequest, InputError, load_inbetweener, skeleton
 
 HISTORY_S = 1.0
@@ -30,6 +30,7 @@ class InbetweenSettings:
     tau: float = 0.5
     path_object: str | None = None
     foot_ik: bool = True
+    floor_height: float | None = None    # world height (Z) of the floor the feet stand on; None: the keys' floor
     model_path: str | None = None        # None = the shipped model
     threads: int = DEFAULT_THREADS
     frame_range: tuple[float, float] | None = None  # (lo, hi): every gap between keys in it; None: the selection
@@ -136,9 +137,9 @@ def _history_frames(start, fps, first_key, gap_list):
     return frames
 
 
-def _requests(fcurves, rig, retargeter, gap_list, fps, settings, path_world, first_key):
+def _requests(fcurves, rig, retargeter, gap_list, fps, settings, path_world, first_key, floor=None):
     """The runtime's requests and every bone's channels at the gaps' ends, from one evaluation of the curves
-    (at the keys and the history before each start key)."""
+    (at the keys and the history before each start key); floor: ``GapRequest.floor_height`` (None: the keys')."""
     key_frames = np.array([f for gap in gap_list for f in gap])
     histories = [_history_frames(a, fps, first_key, gap_list) for a, _b in gap_list]
     frames = np.concatenate([key_frames] + [h for h in histories if h is not None])
@@ -159,7 +160,7 @@ def _requests(fcurves, rig, retargeter, gap_list, fps, settings, path_world, fir
             target_local_rot=local_rot[2 * g + 1], target_hips_pos=hips_pos[2 * g + 1],
             duration_s=(b - a) / fps, history_local_rot=hist_rot, history_hips_pos=hist_pos,
             path=paths[g], style=settings.style, style_strength=settings.style_strength, tau=settings.tau,
-            foot_ik=settings.foot_ik,
+            foot_ik=settings.foot_ik, floor_height=floor,
         ))
     return requests, armature_io.Channels(key_frames, channels.location[:len(key_frames)],
                                           [r[:len(key_frames)] for r in channels.rotation],
@@ -242,7 +243,8 @@ def inbetween(obj, scene, settings: InbetweenSettings, progress: Callable[[int, 
     model = load_inbetweener(settings.model_path, settings.threads)
     _check_model_limits(model, gap_list, fps, settings.style)
     first_key = float(keys.frames_of()[0])
-    requests, at_ends = _requests(fcurves, rig, retargeter, gap_list, fps, settings, path_world, first_key)
+    floor = rig_geometry.canonical_floor(obj, retargeter, settings.floor_height)
+    requests, at_ends = _requests(fcurves, rig, retargeter, gap_list, fps, settings, path_world, first_key, floor)
     results = whole_frames.on_whole_frames(model.fill(requests, fps, progress=progress), requests, gap_list, fps)
     solved = _solve_channels(fcurves, rig, retargeter, results, gap_list, fps)
     updates = _channel_updates(rig, channels, gap_list, solved, at_ends)

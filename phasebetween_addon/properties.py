@@ -1,4 +1,5 @@
-"""Per-armature settings, ``Object.phasebetween``: style and its strength, tau, path curve, foot IK, key mode."""
+"""Per-armature settings, ``Object.phasebetween``: style and its strength, tau, path curve, foot IK, floor height,
+key mode."""
 from __future__ import annotations
 
 import zlib
@@ -64,6 +65,17 @@ class PHASEBETWEEN_PG_settings(bpy.types.PropertyGroup):
     )
     foot_ik: bpy.props.BoolProperty(
         name="Foot IK", description="Keep planted feet in place (leg IK from predicted contacts)", default=True,
+    )
+    use_floor_height: bpy.props.BoolProperty(
+        name="Floor Height",
+        description=("Stand the feet on a floor at this world height instead of the floor the keys stand on "
+                     "(the lower foot at the keys)"),
+        default=False,
+    )
+    floor_height: bpy.props.FloatProperty(
+        name="Floor Height",
+        description="World height (Z) of the floor the generated feet stand on, where the character's soles touch it",
+        subtype="DISTANCE", unit="LENGTH", default=0.0,
     )
     key_mode: bpy.props.EnumProperty(
         name="Keys", description="How the generated motion is keyed",

@@ -1,6 +1,9 @@
-"""An armature's hierarchy and rest heads/tails for detection by structure (``model_runtime.rigs.structure``).
+"""An armature's hierarchy and rest heads/tails for detection by structure (``model_runtime.rigs.structure``),
+and the floor its rest pose stands on.
 
     read_rig_geometry(obj) -> rigs.RigGeometry   # bones in ``obj.data.bones`` order, world space, up = +Z
+    rest_floor_z(obj, foot_bones) -> float       # world height of the rest pose's soles
+    canonical_floor(obj, retargeter, z) -> float | None   # a world floor height -> GapRequest.floor_height
 
 World space, so an armature whose data is Y up (an FBX import rotated by its object) is read standing.
 """
@@ -19,3 +22,36 @@ def read_rig_geometry(obj) -> "rigs.RigGeometry":
     heads = np.array([tuple(b.head_local) for b in bones], np.float64) @ M[:3, :3].T + M[:3, 3]
     tails = np.array([tuple(b.tail_local) for b in bones], np.float64) @ M[:3, :3].T + M[:3, 3]
     return rigs.RigGeometry(tuple(b.name for b in bones), tuple(parents), heads, tails, np.array([0.0, 0.0, 1.0]))
+
+
+def _deformed_meshes(obj):
+    return [o for o in obj.children_recursive if o.type == "MESH" and len(o.data.vertices)
+            and any(m.type == "ARMATURE" and m.object == obj for m in o.modifiers)]
+
+
+def rest_floor_z(obj, foot_bones) -> float:
+    """World height of the floor the armature's rest pose stands on: the lowest vertex of the meshes it deforms
+    (their rest shape), else the lowest head or tail of ``foot_bones`` (the mapped feet and toes)."""
+    lows = []
+    for mesh in _deformed_meshes(obj):
+        co = np.empty(3 * len(mesh.data.vertices), np.float64)
+        mesh.data.vertices.foreach_get("co", co)
+        M = np.array(mesh.matrix_world, dtype=np.float64)
+        lows.append(float((co.reshape(-1, 3) @ M[2, :3] + M[2, 3]).min()))
+    if lows:
+        return min(lows)
+    M = np.array(obj.matrix_world, dtype=np.float64)
+    ends = [tuple(getattr(obj.data.bones[b], end)) for b in foot_bones if b in obj.data.bones
+            for end in ("head_local", "tail_local")]
+    return float((np.array(ends, np.float64) @ M[2, :3] + M[2, 3]).min()) if ends else float(M[2, 3])
+
+
+def canonical_floor(obj, retargeter, z: float | None) -> float | None:
+    """A floor at world height ``z`` -> the runtime's canonical floor height (``GapRequest.floor_height``):
+    its height above the rest pose's floor (:func:`rest_floor_z`) in canonical metres, as the retargeter puts
+    the rest pose's feet on the canonical floor. None stays None."""
+    if z is None:
+        return None
+    bones = [retargeter.rig_map.bones[j] for j in ("Foot_L", "Foot_R", "Toes_L", "Toes_R")]
+    rest = rest_floor_z(obj, [b for b in bones if b])
+    return retargeter.height_to_canonical(z) - retargeter.height_to_canonical(rest)

@@ -49,7 +49,7 @@ def test_positional_blend_frames_and_options(shot, tiny_model, tmp_path):
     blend, name = shot
     out = tmp_path / "part.blend"
     proc = bake(blend, "--object", name, "--frames", "30-90", "--style", "sad", "--tau", "0.2", "--no-foot-ik",
-                "--model", tiny_model, "--output", out)
+                "--floor-height", "0", "--model", tiny_model, "--output", out)
     assert proc.returncode == 0, proc.stderr
     assert hips_keys(out, name) == [1.0] + [float(f) for f in range(41, 82)]
 

@@ -220,3 +220,26 @@ def test_limbs_switched_to_fk_get_their_fk_controls_keyed(rig_file, quality_mode
     dist, _angle, direction = _follow(ob, frames, names, targets)
     print(f"\n[rigify FK] heads within {dist.max() * 100:.2f} cm, directions within {direction.max():.2f} deg")
     assert dist.max() <= FOLLOW_POSITION and direction.max() <= FOLLOW_ANGLE
+
+
+def test_the_armature_floor_height_reaches_the_control_rig_fill(rig_file, tiny_model):
+    """Floor Height set to the world floor the keys stand on (z = 0) reaches the runtime as the canonical floor
+    of the keys' feet (within 2 cm: a key's foot counts as standing within that of the floor); unset, none."""
+    from model_runtime import floor, quat
+    from model_runtime.skeleton import SKELETON
+    from phasebetween_addon import runtime_bridge
+
+    model = runtime_bridge.load_inbetweener(tiny_model)
+    seen = []
+    for use in (False, True):
+        ob = _walk(rig_file)
+        ob.phasebetween.use_floor_height, ob.phasebetween.floor_height = use, 0.0
+        with h.spy_fill(model) as calls:
+            assert h.run_inbetween(ob, model_path=tiny_model) == {"FINISHED"}
+        (request,), _fps, _results = calls[0]
+        seen.append(request.floor_height)
+    keys = [quat.fk(q, p, SKELETON.offsets, SKELETON.parents)[0] for q, p in
+            ((request.start_local_rot, request.start_hips_pos), (request.target_local_rot, request.target_hips_pos))]
+    print(f"\n[rigify floor] canonical floor of world z = 0: {seen[1]:+.4f} m; the keys': "
+          f"{floor.keys_floor(np.stack(keys)):+.4f} m")
+    assert seen[0] is None and abs(seen[1] - floor.keys_floor(np.stack(keys))) < 0.02

@@ -135,3 +135,37 @@ def test_stance_foot_and_mesh_on_the_keys_floor_every_frame(addon, quality_model
     stance, mesh = _gap(kind, fmt, quality_model, tmp_path)
     assert np.abs(stance).max() < FLOOR_TOLERANCE, "the stance foot leaves the keys' floor"
     assert np.abs(mesh).max() < FLOOR_TOLERANCE, "the mesh's lowest vertex leaves the keys' floor"
+
+
+def _feet_over_gap(model_path, folder, raise_m=None):
+    """Ankle and toe heads (F - 2, 2) over the generated frames of the skinned Mixamo rig's standing keys, each
+    relative to its own height at the first key; raise_m: the armature's Floor Height set this far above the
+    keys' soles (the mesh's lowest vertex; None: not set)."""
+    ob, skin, rig_map = _rig("mixamo", "native", folder)
+    fh.key_standing(ob, rig_map)
+    if raise_m is not None:
+        bpy.context.scene.frame_set(1)
+        ob.phasebetween.use_floor_height = True
+        ob.phasebetween.floor_height = fh.lowest_vertex(skin) + raise_m   # the keys' soles, raised
+    h.select_keys(ob, (1, 61))
+    bpy.context.view_layer.objects.active = ob
+    assert h.run_inbetween(ob, model_path=model_path) == {"FINISHED"}
+    ankle, toe, _ = fh.feet_over_gap(ob, None, rig_map, range(1, 62))
+    return (ankle - ankle[0])[1:-1], (toe - toe[0])[1:-1]
+
+
+@pytest.mark.needs_model
+def test_a_floor_height_set_on_the_armature_is_the_one_the_feet_stand_on(addon, quality_model, tmp_path):
+    """The armature's Floor Height setting replaces the keys' floor: set 3 cm above the keys' soles,
+    the stance foot (the lower of the deform ankle and toe heads) stands 3 cm higher over the gap than without
+    it, and no ankle goes more than 1 cm below that floor. (The toe heads of a rolling foot dip below their flat
+    height on this rig with either floor: the every-frame limitation above.)"""
+    raise_m = 0.03
+    own_ankle, own_toe = _feet_over_gap(quality_model, tmp_path)
+    ankle, toe = _feet_over_gap(quality_model, tmp_path, raise_m)
+    own, user = np.minimum(own_ankle, own_toe).min(axis=1), np.minimum(ankle, toe).min(axis=1)
+    print(f"\n[floor height] stance foot, keys' floor: {own.min() * 100:+.1f}..{own.max() * 100:+.1f} cm, median "
+          f"{np.median(own) * 100:+.1f}; floor set 3 cm up: {user.min() * 100:+.1f}..{user.max() * 100:+.1f} cm, "
+          f"median {np.median(user) * 100:+.1f}; lowest ankle {ankle.min() * 100:+.1f} cm")
+    assert abs(np.median(user) - np.median(own) - raise_m) < FLOOR_TOLERANCE, "the feet do not stand on that floor"
+    assert ankle.min() > raise_m - FLOOR_TOLERANCE, "an ankle goes more than 1 cm below that floor"

@@ -65,3 +65,16 @@ def test_a_missing_preferred_model_is_refused_by_its_name(rig, prefs, tmp_path):
 def test_the_call_overrides_the_preferred_model(rig, prefs, tiny_model, tmp_path):
     prefs.model_path = str(tmp_path / "mine.onnx")
     assert h.run_inbetween(rig, model_path=tiny_model) == {"FINISHED"}
+
+
+def test_the_floor_height_comes_from_the_call_then_the_armature(rig):
+    """settings.inbetween_settings: the armature's Floor Height only while its toggle is on; a call's value
+    (the bake command's --floor-height) wins."""
+    from phasebetween_addon import settings
+
+    assert settings.inbetween_settings(rig, bpy.context).floor_height is None
+    rig.phasebetween.floor_height = 0.25
+    assert settings.inbetween_settings(rig, bpy.context).floor_height is None       # set, but switched off
+    rig.phasebetween.use_floor_height = True
+    assert settings.inbetween_settings(rig, bpy.context).floor_height == pytest.approx(0.25)
+    assert settings.inbetween_settings(rig, bpy.context, floor_height=-0.5).floor_height == -0.5

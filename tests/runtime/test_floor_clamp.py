@@ -1,8 +1,12 @@
 """The floor pass (model_runtime.floor_clamp): on real validation walks under a raised floor, no ankle, ball
-or toe tip stays below it, feet above it are untouched, nothing snaps, and lifted knees are hinges."""
+or toe tip stays below it, feet above it are untouched, nothing snaps, and lifted knees are hinges; a floor
+height the user sets (GapRequest.floor_height) is the one the generated feet stand on."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
+import pytest
 
 from model_runtime import floor, quat
 from model_runtime.floor_clamp import KNEES, TOES, keep_above_floor
@@ -73,3 +77,40 @@ def test_the_capture_knees_are_hinges_about_local_y(walk_takes):
 def test_an_empty_motion_stays_empty():
     q = np.zeros((0, SKELETON.n_joints, 4))
     assert keep_above_floor(q, np.zeros((0, 3)), np.zeros((0, 3)), 0.0).shape == q.shape
+
+
+def _lowest_parts(res):
+    """Per generated frame (K,): the lowest of both feet's ankle/ball clearance and toe tips above the canonical
+    floor (toe tips measured like the ball, less its planted height)."""
+    wp, wr = quat.fk(res.local_rot, res.hips_pos, SKELETON.offsets, SKELETON.parents)
+    tips = floor.toe_tip_heights(wp[:, TOES, 1], quat.to_matrix(wr)[:, TOES]) - floor.STANCE_TOE_HEIGHT
+    return np.minimum(floor.foot_clearance(wp[:, FOOT_JOINTS, 1], wp[:, TOES, 1]), tips).min(axis=1)
+
+
+def _keys_floor_of(req):
+    keys = [quat.fk(q, p, SKELETON.offsets, SKELETON.parents)[0]
+            for q, p in ((req.start_local_rot, req.start_hips_pos), (req.target_local_rot, req.target_hips_pos))]
+    return floor.keys_floor(np.stack(keys))
+
+
+@pytest.mark.needs_model
+def test_a_floor_height_the_user_sets_is_the_one_the_feet_stand_on(model, walk_takes, key_request):
+    """GapRequest.floor_height replaces the keys' floor: raised 3 cm, no foot part of any generated frame stays
+    below it, and the planted feet stand on it (where the keys' floor leaves them 3 cm lower)."""
+    raise_m = 0.03
+    for take in walk_takes[:2]:
+        req = key_request(take, 20, 60)
+        ground = _keys_floor_of(req)
+        assert ground is not None
+        own = model.fill([req], 30.0)[0]
+        asked = dataclasses.replace(req, floor_height=ground + raise_m)
+        same = dataclasses.replace(req, floor_height=ground)
+        user = model.fill([asked], 30.0)[0]
+        np.testing.assert_allclose(model.fill([same], 30.0)[0].local_rot, own.local_rot, atol=1e-5)   # as before
+        low_own, low_user = _lowest_parts(own) - ground, _lowest_parts(user) - ground
+        print(f"\n[{take['name']}] lowest foot part over the gap: keys' floor {low_own.min() * 100:+.2f} cm "
+              f"(median {np.median(low_own) * 100:+.2f}), floor 3 cm up {low_user.min() * 100:+.2f} cm "
+              f"(median {np.median(low_user) * 100:+.2f})")
+        assert (low_own < raise_m - 0.01).mean() > 0.5, "the keys' floor must leave most frames below the raised one"
+        assert low_user.min() >= raise_m - 0.01, "a foot goes more than 1 cm below the user's floor"
+        assert abs(np.median(low_user) - raise_m) < 0.01, "the planted feet do not stand on the user's floor"

@@ -110,6 +110,9 @@ def test_nan_or_inf_anywhere_is_an_input_error(tiny, walk_req, walk_takes, field
     ("target_hips_pos", np.ones(2), r"expected \(3\)"),
     ("path", np.zeros((1, 3)), "at least 2 points"),
     ("start_hips_pos", np.array([1e6, 0, 0]), "scene scale"),
+    ("floor_height", float("nan"), "floor_height must be a finite height"),
+    ("floor_height", "low", "floor_height must be a height in metres"),
+    ("floor_height", 5.0, "at or above the hips of a key"),
 ])
 def test_bad_fields_give_clear_input_errors(tiny, walk_req, field, value, pattern):
     with pytest.raises(InputError, match=pattern):
