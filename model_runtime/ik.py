@@ -38,13 +38,15 @@ def soft_reach(d, reach, current, knee=0.9, limit=0.985):
     return np.where(d <= k, d, k + span * np.tanh((d - k) / span))
 
 
-def two_bone_ik(a, b, c, target, Ra, Rb, bend_hint, eps=1e-4):
-    """Analytic two-bone IK keeping the knee plane.
+def two_bone_ik(a, b, c, target, Ra, Rb, bend_hint, eps=1e-4, backward=None):
+    """Analytic two-bone IK keeping the knee plane, the knee bent forward.
 
     a, b, c: hip, knee, ankle world positions (..., 3); target (..., 3); Ra, Rb: world rotations of the
     hip and knee joints (..., 3, 3); bend_hint (..., 3): direction the knee bends toward when the leg is
-    straight (the character's forward). Returns new (Ra, Rb); the ankle lands on the target when it is within
-    90 % of the leg's length, beyond that the reach saturates smoothly (:func:`soft_reach`).
+    straight (the character's forward); backward (...) bool or None: knees bent the wrong way now
+    (hyperextended, :func:`knee_flexion` < 0), which are solved through straight onto the forward side of
+    their plane instead of being bent further back. Returns new (Ra, Rb); the ankle lands on the target when
+    it is within 90 % of the leg's length, beyond that the reach saturates smoothly (:func:`soft_reach`).
     """
     lab = np.linalg.norm(b - a, axis=-1)
     lcb = np.linalg.norm(b - c, axis=-1)
@@ -64,11 +66,24 @@ def two_bone_ik(a, b, c, target, Ra, Rb, bend_hint, eps=1e-4):
     axis1 = cross(ac, at)
     n1 = np.linalg.norm(axis1, axis=-1, keepdims=True)
     axis1 = np.where(n1 > 1e-9, axis1 / np.maximum(n1, 1e-12), axis0)
+    if backward is not None:        # the knee on the wrong side: in its plane, from -angle now to +angle wanted
+        back = np.asarray(backward, bool) & (n0[..., 0] > 1e-6)
+        axis0 = np.where(back[..., None], -axis0, axis0)
+        ac_ab_0 = np.where(back, -ac_ab_0, ac_ab_0)
+        ba_bc_0 = np.where(back, 2.0 * np.pi - ba_bc_0, ba_bc_0)
     r0 = axis_angle_matrix(axis0, ac_ab_1 - ac_ab_0)
     r1 = axis_angle_matrix(axis0, ba_bc_1 - ba_bc_0)
     r2 = axis_angle_matrix(axis1, ac_at_0)
     r20 = r2 @ r0
     return r20 @ Ra, r20 @ r1 @ Rb
+
+
+def knee_flexion(knee_local_rot):
+    """Signed flexion (radians) of knees from their parent-local rotations (..., 4): the angle about the
+    joint's local Y axis, positive when bent forward (the training skeleton's knees are hinges about local Y
+    that only ever bend that way: tests/runtime/test_foot_ik.py), negative when hyperextended."""
+    q = np.asarray(knee_local_rot, np.float64)
+    return 2.0 * np.arctan2(q[..., 2] * np.sign(q[..., 0] + (q[..., 0] == 0)), np.abs(q[..., 0]))
 
 
 def fade_sides(times, duration, fade_s, guard_frames=2, dt=1.0 / 30.0):
@@ -157,7 +172,8 @@ def leg_ik(local_rot, wp, wr, targets, move, root_fwd, foot_turn=None):
     a, b, c = wp[:, chains[:, 0]], wp[:, chains[:, 1]], wp[:, chains[:, 2]]
     Ra, Rb, Rc = R[:, chains[:, 0]], R[:, chains[:, 1]], R[:, chains[:, 2]]
     hint = np.broadcast_to(root_fwd[:, None, :], a.shape)
-    Ra2, Rb2 = two_bone_ik(a, b, c, targets, Ra, Rb, hint)
+    backward = knee_flexion(local_rot[:, chains[:, 1]]) < 0.0
+    Ra2, Rb2 = two_bone_ik(a, b, c, targets, Ra, Rb, hint, backward=backward)
     Rp = R[:, [SKELETON.parents[h] for h in chains[:, 0]]]          # parents of the hip joints
     L_hip = np.swapaxes(Rp, -1, -2) @ Ra2
     L_knee = np.swapaxes(Ra2, -1, -2) @ Rb2

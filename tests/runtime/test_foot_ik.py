@@ -61,6 +61,42 @@ def test_two_bone_ik_saturates_smoothly_out_of_reach(walk_takes):
         prev = c2
 
 
+def test_the_capture_knees_only_bend_forward(walk_takes, turn_takes):
+    """What ``ik.knee_flexion`` relies on: the training skeleton's knees bend one way about local Y."""
+    for take in walk_takes[:3] + turn_takes[:2]:
+        q = quat.normalize(take["std_local_rot"][:, [c[1] for c in LEG_CHAINS]].astype(np.float64))
+        f = np.degrees(ik.knee_flexion(q))
+        assert f.min() > -1.0 and np.median(f) > 5.0, take["name"]
+
+
+def test_a_hyperextended_knee_is_solved_onto_its_forward_side(walk_takes):
+    """A leg whose knee is bent 5 degrees backwards, asked for an ankle closer to the hip: the knee bends forward
+    (positive flexion), the ankle reaches the target and the bones keep their lengths; without the check the
+    knee would bend further backwards."""
+    take = walk_takes[0]
+    q = quat.normalize(take["std_local_rot"][:40].astype(np.float64))
+    knees = [c[1] for c in LEG_CHAINS]
+    q[:, knees] = quat.from_axis_angle(np.array([0.0, 1.0, 0.0]), np.radians(-5.0))
+    hips = take["std_world_pos"][:40, 0].astype(np.float64)
+    wp, wr = quat.fk(q, hips, SKELETON.offsets, SKELETON.parents)
+    ch = np.array(LEG_CHAINS)
+    a, c = wp[:, ch[:, 0]], wp[:, ch[:, 2]]
+    target = a + 0.9 * (c - a)                        # needs about 50 degrees of knee flexion
+    fwd = np.broadcast_to([0.0, 0.0, 1.0], hips.shape)
+    out = ik.leg_ik(q, wp, wr, target, np.ones((40, 2), bool), fwd)
+    wp2 = quat.fk(out, hips, SKELETON.offsets, SKELETON.parents)[0]
+    flex = np.degrees(ik.knee_flexion(out[:, knees]))
+    print(f"\nknee flexion after the IK: {flex.min():.1f}..{flex.max():.1f} deg (was -5.0)")
+    assert flex.min() > 20.0, "the knee bends backwards"
+    np.testing.assert_allclose(wp2[:, ch[:, 2]], target, atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(wp2[:, ch[:, 1]] - wp2[:, ch[:, 0]], axis=-1),
+                               np.linalg.norm(wp[:, ch[:, 1]] - a, axis=-1), atol=1e-9)
+    bad = ik.two_bone_ik(a, wp[:, ch[:, 1]], c, target, quat.to_matrix(wr)[:, ch[:, 0]],
+                         quat.to_matrix(wr)[:, ch[:, 1]], np.broadcast_to(fwd[:, None], a.shape))
+    L_knee = np.swapaxes(bad[0], -1, -2) @ bad[1]
+    assert np.degrees(ik.knee_flexion(quat.from_matrix(L_knee))).max() < -20.0   # what the check prevents
+
+
 def test_fade_is_zero_next_to_the_keys():
     t = np.arange(1, 60) / 30
     w = np.prod(ik.fade_sides(t, 2.0, 0.2), axis=0)
