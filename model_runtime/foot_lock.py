@@ -5,15 +5,17 @@ Toes joint). The network predicts the ankle's contact only, so the ball's lock i
 
 - **heel lock** (the ankle's smoothed contact above the threshold, the ball still up: a heel strike): the
   ankle stays where it planted (with a floor, at the height that puts the foot's lowest part on it); a lock
-  begins only where the network's ankle is slow (``begin_step``);
+  begins only where the network's ankle is slow (``begin_step``), or where its ball is on the floor (within
+  ``toe_lift`` of ``ball_y``): a fast foot there slides, it does not swing;
 - **toe lock** (the ball down: at most ``toe_lift`` above a flat foot's height relative to the ankle): the
   ball stays where it is, and the ankle hangs from it with the network's foot pitch; it outlasts the contact
   while the network's ball stays within ``toe_lift`` of its height at the plant, so a rolling step lifts the
   heel first and the ball leaves last;
 - **pivot**: while either lock holds, an ankle the leg cannot reach (farther from the hip than
   max(``knee`` * leg length, the network's own hip-ankle distance)) is swung up about the ball instead of
-  being slid, the heel lifting as the hips move ahead of a planted foot, up to ``max_pitch``; a foot still out
-  of reach then lets go (released, as below, until its contact ends);
+  being slid, the heel lifting as the hips move ahead of a planted foot, up to ``max_pitch``; a held foot still
+  out of reach then lets go (released, as below, until its contact ends), a lock out of reach on the frame it
+  would begin tries again on the next;
 - **release**: a lock the network moved more than ``max_offset`` away is dropped until its contact ends;
   after a lock ends, its offset and its pivot go to zero with a smooth step (:data:`RELEASE_SPEED`);
 - **keys**: a foot planted at the pose before the first frame is held from there (``start``), and the last
@@ -111,6 +113,8 @@ def plan_locks(hip, ankle, ball, contact, lengths, planted_y=None, threshold=0.5
     flat = (ball[..., 1] - ankle[..., 1]) <= FLAT_DROP + toe_lift       # the ball is down: hold it, not the heel
     fast = np.zeros((K, 2), bool)
     fast[1:] = np.linalg.norm(np.diff(ankle, axis=0), axis=-1) > begin_step
+    if ball_y is not None:                     # a fast foot whose ball is on the floor slides: it is not swinging
+        fast &= ball[..., 1] > ball_y + toe_lift
     reach = np.maximum(knee * np.asarray(lengths, np.float64), np.linalg.norm(ankle - hip, axis=-1))
     for leg in range(2):
         first = None
@@ -183,8 +187,8 @@ def _plan_leg(ankle, ball, hip, contact_on, flat, fast, reach, planted_y, ball_y
             pitch, p_axis = heel_pivot(h, pivot_ball, back, float(reach[t]), max_pitch)
             final = _add(pivot_ball, _rot(p_axis, pitch, back))
             if _dist(final, h) > reach[t] + 1e-6:         # out of reach even pivoted: the hips have left the
-                new = FREE                                # foot, it lets go
-                blocked = blocked or on
+                new = FREE                                # foot, it lets go (a lock not begun yet tries again
+                blocked = blocked or (on and prev != FREE)    # on the next frame)
         # the release
         locked = new != FREE
         if not locked and prev != FREE:
