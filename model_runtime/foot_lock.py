@@ -5,8 +5,7 @@ Toes joint). The network predicts the ankle's contact only, so the ball's lock i
 
 - **heel lock** (the ankle's smoothed contact above the threshold, the ball still up: a heel strike): the
   ankle stays where it planted (with a floor, at the height that puts the foot's lowest part on it); a lock
-  begins only where the network's ankle is slow (``begin_step``), or where its ball is on the floor (within
-  ``toe_lift`` of ``ball_y``): a fast foot there slides, it does not swing;
+  begins only where the network's ankle is slow (``begin_step``);
 - **toe lock** (the ball down: at most ``toe_lift`` above a flat foot's height relative to the ankle): the
   ball stays where it is, and the ankle hangs from it with the network's foot pitch; it outlasts the contact
   while the network's ball stays within ``toe_lift`` of its height at the plant, so a rolling step lifts the
@@ -113,8 +112,6 @@ def plan_locks(hip, ankle, ball, contact, lengths, planted_y=None, threshold=0.5
     flat = (ball[..., 1] - ankle[..., 1]) <= FLAT_DROP + toe_lift       # the ball is down: hold it, not the heel
     fast = np.zeros((K, 2), bool)
     fast[1:] = np.linalg.norm(np.diff(ankle, axis=0), axis=-1) > begin_step
-    if ball_y is not None:                     # a fast foot whose ball is on the floor slides: it is not swinging
-        fast &= ball[..., 1] > ball_y + toe_lift
     reach = np.maximum(knee * np.asarray(lengths, np.float64), np.linalg.norm(ankle - hip, axis=-1))
     for leg in range(2):
         first = None

@@ -85,24 +85,6 @@ def test_a_planted_foot_the_hips_leave_behind_lifts_its_heel_instead_of_sliding(
     assert locks.pitch[-1, 0] > np.radians(10) and np.all(np.diff(locks.pitch[:, 0]) >= -1e-12)
 
 
-def test_a_fast_foot_on_the_floor_is_locked_a_fast_foot_in_the_air_is_not():
-    """A lock begins on a fast frame (the network's ankle at 2 m/s) only where the ball is on the floor: there the
-    foot slides; above it the foot swings and is left alone."""
-    K = 6
-    hip, ankle = _walk(K, speed=0.066, hip_height=0.75)
-    ball = ankle + _foot(K)
-    contact = np.ones((K, 2))
-    contact[0] = 0.0                                      # the contact begins on a fast frame
-    on_floor = plan_locks(hip, ankle, ball, contact, LEG, ball_y=float(ball[0, 0, 1]), max_offset=1.0)
-    assert np.all(on_floor.mode[1:] == TOE)
-    held = _ball(on_floor, ankle, ball)
-    np.testing.assert_allclose(held[1:], np.broadcast_to(held[1:2], held[1:].shape), atol=1e-9)
-    lifted = plan_locks(hip, ankle + [0.0, 0.05, 0.0], ball + [0.0, 0.05, 0.0], contact, LEG,
-                        ball_y=float(ball[0, 0, 1]), max_offset=1.0)
-    assert np.all(lifted.mode[1:] == FREE)
-    assert np.all(plan_locks(hip, ankle, ball, contact, LEG, max_offset=1.0).mode[1:] == FREE)   # no floor
-
-
 def test_a_lock_out_of_reach_where_it_would_begin_tries_again_on_the_next_frame():
     """A straight leg whose foot the network holds 8 cm above the floor: planted on the floor, the foot is out of
     reach at first, even with its heel up; as the hips come down it is in reach, and the lock begins then (a
