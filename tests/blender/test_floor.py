@@ -127,9 +127,11 @@ def test_no_hover_no_sink_over_the_gap(addon, quality_model, kind, fmt, tmp_path
 
 @pytest.mark.needs_model
 @pytest.mark.xfail(strict=True, reason=(
-    "known limitation: on every frame within 1 cm is not reached; measured stance foot up to +1.0 to +2.3 cm "
-    "(a planted foot 5-9 frames before the standing key that the leg cannot reach down to: the hips ride too "
-    "high) and down to -1.0 cm, mesh lowest vertex down to -0.8 to -2.8 cm"))
+    "known limitation: on every frame within 1 cm is not reached; measured stance foot up to +0.8 to +2.6 cm "
+    "(a planted foot before the standing key that the leg cannot reach down to: the hips ride too high) and "
+    "down to -0.3 to -2.5 cm (the toe heads of a rolling foot dip below their flat height: the floor pass holds "
+    "the canonical ball, which the rig's toe bone follows only approximately), mesh lowest vertex down to -0.7 to "
+    "-3.3 cm"))
 @pytest.mark.parametrize("kind, fmt", CASES, ids=IDS)
 def test_stance_foot_and_mesh_on_the_keys_floor_every_frame(addon, quality_model, kind, fmt, tmp_path):
     stance, mesh = _gap(kind, fmt, quality_model, tmp_path)
