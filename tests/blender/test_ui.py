@@ -82,7 +82,8 @@ def test_panel_draws_settings_model_and_button(rig, model, tiny_model, monkeypat
     assert (panel.bl_space_type, panel.bl_region_type, panel.bl_category) == ("VIEW_3D", "UI", "PhaseBetween")
     panel.draw(types.SimpleNamespace(layout=Recorder(log)), bpy.context)
     props = [a[1] for n, a, kw in log if n == "prop"]
-    assert props == ["style", "style_strength", "tau", "path", "foot_ik", "key_mode"]
+    assert props == ["style", "style_strength", "tau", "path", "foot_ik", "use_floor_height", "floor_height",
+                     "key_mode"]
     rig.phasebetween.key_mode = "SPARSE"  # the sparse keys' tolerances are shown with it
     sparse_log = []
     panel.draw(types.SimpleNamespace(layout=Recorder(sparse_log)), bpy.context)
