@@ -242,7 +242,8 @@ def inbetween(obj, scene, settings, channelbag, progress=None, depsgraph=None):
         _restore(obj, saved)
     n_curves = _write(channelbag, fcurves, per_curve, muted)
     warnings = _follow_warning(obj, names, np.concatenate(all_frames), np.concatenate(all_targets))
-    warnings += _skipped_warnings(per_curve, muted, settings)
+    warnings += _skipped_warnings(per_curve, muted, settings) + rig_geometry.floor_warnings(requests, gap_list,
+                                                                                             retargeter)
     _restore(obj, saved)
     scene.frame_set(keep[0], subframe=keep[1])   # keyed channels show their new curves, the others what they held
     n_frames = sum(len(f) for f in all_frames)

@@ -250,6 +250,7 @@ def inbetween(obj, scene, settings: InbetweenSettings, progress: Callable[[int, 
     updates = _channel_updates(rig, channels, gap_list, solved, at_ends)
     warnings = _warnings(fcurves, rig, channels, retargeter) + safety_checks.override_warnings(obj, mapped)
     warnings += safety_checks.nla_time_warnings(obj) + muted_curves.warnings(muted, rig, channels)
+    warnings += rig_geometry.floor_warnings(requests, gap_list, retargeter)
     n_sparse = None
     if settings.key_mode == "SPARSE":
         n_curves, n_sparse = sparse_keys.write(channelbag, fcurves, rig, updates, muted, sparse_keys.Tolerance(

@@ -4,6 +4,7 @@ and the floor its rest pose stands on.
     read_rig_geometry(obj) -> rigs.RigGeometry   # bones in ``obj.data.bones`` order, world space, up = +Z
     rest_floor_z(obj, foot_bones) -> float       # world height of the rest pose's soles
     canonical_floor(obj, retargeter, z) -> float | None   # a world floor height -> GapRequest.floor_height
+    floor_warnings(requests, gap_list, retargeter) -> tuple[str, ...]   # a floor set far from the keys' feet
 
 World space, so an armature whose data is Y up (an FBX import rotated by its object) is read standing.
 """
@@ -11,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .runtime_bridge import rigs
+from .runtime_bridge import floor, quat, rigs, skeleton
 
 
 def read_rig_geometry(obj) -> "rigs.RigGeometry":
@@ -55,3 +56,28 @@ def canonical_floor(obj, retargeter, z: float | None) -> float | None:
     bones = [retargeter.rig_map.bones[j] for j in ("Foot_L", "Foot_R", "Toes_L", "Toes_R")]
     rest = rest_floor_z(obj, [b for b in bones if b])
     return retargeter.height_to_canonical(z) - retargeter.height_to_canonical(rest)
+
+
+FAR_FLOOR = 0.05
+"""A floor height set more than this (canonical m) from the floor a gap's keys stand on gets a warning."""
+
+
+def floor_warnings(requests, gap_list, retargeter) -> tuple[str, ...]:
+    """A warning per gap whose requested floor (``GapRequest.floor_height``) is more than :data:`FAR_FLOOR` from
+    the floor its keys stand on: the feet are lifted onto it, or lowered to it as far as the legs reach."""
+    S = skeleton.SKELETON
+    out = []
+    for (a, b), req in zip(gap_list, requests, strict=True):
+        if req.floor_height is None:
+            continue
+        keys = [quat.fk(q, p, S.offsets, S.parents)[0] for q, p in
+                ((req.start_local_rot, req.start_hips_pos), (req.target_local_rot, req.target_hips_pos))]
+        own = floor.keys_floor(np.stack(keys))
+        if own is None or abs(req.floor_height - own) <= FAR_FLOOR:
+            continue
+        d = (req.floor_height - own) / retargeter.scale          # scene units
+        where = "above" if d > 0 else "below"
+        then = "the feet are lifted onto it" if d > 0 else "planted feet are lowered to it as far as the legs reach"
+        out.append(f"Floor Height is {abs(d):.3g} m {where} the floor the keys stand on in the gap {a:g}-{b:g}: "
+                   f"{then}. Turn Floor Height off to use the keys' floor.")
+    return tuple(out)

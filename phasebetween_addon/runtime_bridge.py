@@ -13,17 +13,17 @@ from __future__ import annotations
 import os
 
 try:  # the built extension
-    from .model_runtime import errors, inbetween, quat, resample, retarget, rigs, session, skeleton, styles
+    from .model_runtime import errors, floor, inbetween, quat, resample, retarget, rigs, session, skeleton, styles
     from .model_runtime import path as path_fit, types as runtime_types
 except ModuleNotFoundError as exc:  # the repository: only the vendored runtime may be missing
     if exc.name != f"{__package__}.model_runtime":
         raise
-    from model_runtime import errors, inbetween, quat, resample, retarget, rigs, session, skeleton, styles
+    from model_runtime import errors, floor, inbetween, quat, resample, retarget, rigs, session, skeleton, styles
     from model_runtime import path as path_fit, types as runtime_types
 
-__all__ = ["errors", "inbetween", "path_fit", "quat", "resample", "retarget", "rigs", "runtime_types", "session",
-           "skeleton", "styles", "PhaseBetweenError", "InputError", "GapRequest", "DEFAULT_THREADS", "load_inbetweener",
-           "loaded_inbetweener", "forget_model", "model_status"]
+__all__ = ["errors", "floor", "inbetween", "path_fit", "quat", "resample", "retarget", "rigs", "runtime_types",
+           "session", "skeleton", "styles", "PhaseBetweenError", "InputError", "GapRequest", "DEFAULT_THREADS",
+           "load_inbetweener", "loaded_inbetweener", "forget_model", "model_status"]
 
 PhaseBetweenError = errors.PhaseBetweenError
 InputError = errors.InputError

@@ -171,3 +171,23 @@ def test_a_floor_height_set_on_the_armature_is_the_one_the_feet_stand_on(addon, 
           f"median {np.median(user) * 100:+.1f}; lowest ankle {ankle.min() * 100:+.1f} cm")
     assert abs(np.median(user) - np.median(own) - raise_m) < FLOOR_TOLERANCE, "the feet do not stand on that floor"
     assert ankle.min() > raise_m - FLOOR_TOLERANCE, "an ankle goes more than 1 cm below that floor"
+
+
+@pytest.mark.needs_model
+def test_a_floor_height_far_from_the_keys_floor_is_reported(addon, quality_model, tmp_path):
+    """A Floor Height 20 cm above the keys' soles still fills, with a warning that says so and how to undo it;
+    one within a centimetre of them gives none."""
+    from phasebetween_addon import pipeline
+
+    warned = {}
+    for raise_m in (0.2, 0.005):
+        ob, skin, rig_map = _rig("mixamo", "native", tmp_path)
+        fh.key_standing(ob, rig_map)
+        bpy.context.scene.frame_set(1)
+        soles = fh.lowest_vertex(skin)
+        h.select_keys(ob, (1, 61))
+        settings = pipeline.InbetweenSettings(model_path=quality_model, floor_height=soles + raise_m)
+        warned[raise_m] = [w for w in pipeline.inbetween(ob, bpy.context.scene, settings).warnings if "Floor" in w]
+    print(f"\n[floor warning] {warned[0.2]}")
+    assert len(warned[0.2]) == 1 and "above the floor the keys stand on" in warned[0.2][0]
+    assert "Turn Floor Height off" in warned[0.2][0] and warned[0.005] == []
