@@ -19,7 +19,7 @@ import numpy as np
 from . import floor, motion, quat, timing
 from .errors import InferenceError, InputError
 from .gapsetup import build_setup, stretched, validate
-from .ik import apply_foot_ik
+from .ik import FOOT_CONTACTS, apply_foot_ik
 from .kinematics import local_from_world
 from .landing import land
 from .plausibility import check_plausible
@@ -29,7 +29,7 @@ from .floor_clamp import keep_above_floor
 from .phase_init import PhaseInitializer, path_beside
 from .session import DEFAULT_THREADS, ModelSession
 from .short_gaps import interpolation_share, toward_interpolation
-from .skeleton import FPS, SKELETON
+from .skeleton import FOOT_JOINTS, FPS, SKELETON, TOE_JOINTS
 from .types import FillOptions, GapRequest, GapResult
 
 
@@ -100,8 +100,10 @@ class Inbetweener:
             raise InferenceError(f"the model produced invalid values (NaN/inf) for gap(s) {bad}; nothing was "
                                  "changed. Try keys closer together, a shorter gap or another style.")
         by_gap: dict[int, list] = {}
+        n_cand = {i: sum(1 for j, _ in cand if j == i) for i in run_idx}
         for (i, sc), r in zip(cand, rolled, strict=False):
-            by_gap.setdefault(i, []).append(self._candidate(clean[i], sc, r))
+            weight = opts.timing_slide_weight if n_cand[i] > 1 else 0.0      # nothing to choose: no slide needed
+            by_gap.setdefault(i, []).append(self._candidate(clean[i], sc, r, weight))
         out = []
         for i, c in enumerate(clean):
             cs = by_gap.get(i)
@@ -112,16 +114,22 @@ class Inbetweener:
         return out
 
     @staticmethod
-    def _candidate(c, scale: float, r) -> dict:
-        """One rollout (told duration scale * T) on the real frames: local rot, hips, contacts, facing, cost."""
+    def _candidate(c, scale: float, r, slide_weight: float = 0.0) -> dict:
+        """One rollout (told duration scale * T) on the real frames: local rot, hips, contacts, facing, cost
+        (timing, plus ``slide_weight`` times the planted slide of its feet where the gap has candidates)."""
         L = local_from_world(r.R)
         rot = quat.unroll(np.concatenate([c.q0[None], quat.from_matrix(L)]), axis=0)[1:]
         hips, contacts, fwd = r.hips, r.contacts, r.root_fwd
         if scale != 1.0:
             rot, hips, contacts, fwd = timing.retime(scale, rot, hips, contacts, fwd, (c.q0, c.p0, c.q1, c.p1),
                                                      c.duration, c.steps, DT)
-        return {"scale": scale, "rot": rot, "hips": hips, "contacts": contacts, "root_fwd": fwd,
-                "cost": timing.timing_cost(hips, c.p0, c.p1)}
+        cost = timing.timing_cost(hips, c.p0, c.p1)
+        if slide_weight > 0.0 and len(rot):
+            wp = quat.fk(rot, hips, SKELETON.offsets, SKELETON.parents)[0]
+            feet = wp[:, list(FOOT_JOINTS + TOE_JOINTS)][..., [0, 2]].reshape(len(rot), 2, 2, 2).swapaxes(1, 2)
+            slide = timing.planted_slide(feet, contacts[:, list(FOOT_CONTACTS)])
+            cost += slide_weight * timing.slide_cost(slide, c.p0, c.p1)
+        return {"scale": scale, "rot": rot, "hips": hips, "contacts": contacts, "root_fwd": fwd, "cost": cost}
 
     def _finish(self, c, r, fps, opts: FillOptions, index: int):
         K = c.steps

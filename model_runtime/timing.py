@@ -5,7 +5,10 @@ locomotion it can plan too fast (it arrives early, overshoots and walks back)
 or too slow. The runtime therefore rolls each gap out for a few told durations
 ``scale * T`` in one batch, retimes each candidate onto the real gap (poses
 included, so a planted foot stays planted: retiming only changes *when* each
-pose happens), and keeps the candidate whose root arrives on time.
+pose happens), and keeps the candidate whose root arrives on time and whose
+feet slide least while the network says they stand (a candidate can keep time
+by walking on a treadmill: the body stalls while the legs stride and the
+standing foot slides back under it, which no foot IK can hide).
 
 Root progress: the character root (Hips on the floor) projected on the line
 from the start key's root to the target key's, as a share of that distance.
@@ -18,7 +21,8 @@ from . import quat
 from .resample import resample
 
 MIN_DISTANCE_M = 0.5
-"""Below this root travel between the keys the gap has no timing to keep: only scale 1 is used."""
+"""Below this root travel between the keys the gap has no timing to keep (its timing cost is zero), and a
+candidate's planted slide is measured against this distance instead of the travel."""
 
 
 def progress(hips: np.ndarray, start_hips: np.ndarray, target_hips: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -51,6 +55,28 @@ def timing_cost(hips: np.ndarray, start_hips: np.ndarray, target_hips: np.ndarra
     end = abs(1.0 - p[-1])
     overshoot = max(0.0, float(p.max()) - 1.0)
     return end + 2.0 * (overshoot + float(backtrack(p)))
+
+
+def planted_slide(feet_xz: np.ndarray, contacts: np.ndarray) -> float:
+    """How far the network moves its feet along the floor while it says they stand (metres, both legs).
+
+    feet_xz (K, 2, 2, 2): per frame, leg (L, R) and point (ankle, ball) the horizontal position (X, Z);
+    contacts (K, 2) the legs' smoothed contacts in [0, 1]. Each frame-to-frame step of a leg counts the less
+    moving of its two points (a rolling foot pivots on one of them), weighted by the contact at the later
+    frame. Retiming a candidate does not change it: it sums a path, not a speed.
+    """
+    f = np.asarray(feet_xz, np.float64)
+    if len(f) < 2:
+        return 0.0
+    step = np.linalg.norm(np.diff(f, axis=0), axis=-1).min(axis=-1)      # (K-1, 2)
+    return float(np.sum(np.clip(np.asarray(contacts, np.float64)[1:], 0.0, 1.0) * step))
+
+
+def slide_cost(slide: float, start_hips: np.ndarray, target_hips: np.ndarray) -> float:
+    """A planted slide (m, :func:`planted_slide`) as a share of the key distance (at least
+    :data:`MIN_DISTANCE_M`), the unit of :func:`timing_cost`."""
+    d = np.asarray(target_hips, np.float64)[[0, 2]] - np.asarray(start_hips, np.float64)[[0, 2]]
+    return float(slide) / max(float(np.linalg.norm(d)), MIN_DISTANCE_M)
 
 
 def choose(costs: np.ndarray, scales: np.ndarray, preference: float) -> int:

@@ -59,6 +59,8 @@ class FillOptions:
     #                                     arrives on time is kept and retimed onto the gap (model_runtime.timing);
     #                                     (1.0,) = the network's own timing only
     timing_preference: float = 0.05     # cost per octave away from scale 1 when choosing among them
+    timing_slide_weight: float = 1.0    # cost per key distance the network's standing feet slide in a
+    #                                     candidate (model_runtime.timing.planted_slide); 0 = timing only
     timing_min_s: float = 1.5           # shorter gaps keep the network's own timing (measured: candidates cost
     #                                     joint accuracy on 1 s gaps, where it already arrives on time)
     style_gain: float = 1.0             # the style input is style_gain * GapRequest.style_strength * one-hot; the
@@ -79,7 +81,9 @@ class FillOptions:
     ik_max_offset: float = 0.2          # a lock further than this (m) from the predicted foot is released
 
     def __post_init__(self):
-        if not (isinstance(self.style_gain, numbers.Real) and 0.0 <= self.style_gain < float("inf")):
-            raise ValueError(f"style_gain must be a finite number >= 0, got {self.style_gain!r}")
+        for name in ("style_gain", "timing_slide_weight"):
+            v = getattr(self, name)
+            if not (isinstance(v, numbers.Real) and 0.0 <= v < float("inf")):
+                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
         if self.lambda_schedule not in ("quadratic", "smoothstep"):
             raise ValueError(f"lambda_schedule must be 'quadratic' or 'smoothstep', got {self.lambda_schedule!r}")

@@ -224,7 +224,7 @@ def test_trained_model_hips_never_move_back(keyed, quality_model, request):
     if keyed.family == "rigify":
         request.applymarker(pytest.mark.xfail(strict=True, reason=(
             "known limitation of the shipped model: on the Rigify meta-rig keys the walk stalls mid-gap and "
-            "steps back 9.8 cm before covering the rest")))
+            "steps back 8.2 cm before covering the rest")))
     assert h.run_inbetween(keyed.ob, model_path=quality_model) == {"FINISHED"}
     hips, _, _ = _evaluated(keyed, np.arange(rb.KEY_A, rb.KEY_B + 1))
     _, along, _ = _travel(hips)

@@ -23,6 +23,7 @@ from tests.blender import rig_builders as rb
 from tests.runtime.humanoid_rigs import humanoid
 
 PLANTED_MOVE = 0.01   # m: most a planted foot's standing part moves horizontally while it is planted
+TREADMILL = 0.15      # m: a planted foot moving this far has slid back most of a step (a treadmill step)
 LIFT = 0.05           # m: each foot lifts at least this much during the gap
 FLOOR_TOLERANCE = 0.01
 ON_FLOOR = 0.01       # m: a ball or ankle within this of its lowest height in the run stands
@@ -137,10 +138,19 @@ def test_feet_step_and_stay_above_the_floor_on_other_rigs(rigify_enabled, qualit
 
 
 @pytest.mark.needs_model
+@pytest.mark.parametrize("family", FAMILIES)
+def test_no_treadmill_step_on_other_rigs(rigify_enabled, quality_model, family):
+    """No planted foot slides back under a stalled body: before the timing candidates weighed the feet's
+    planted slide, the 1.3x candidate did that on the Rigify meta-rig and the Mixamo rig (33-37 cm)."""
+    _, _, move = _fill(family, quality_model)
+    assert move is not None and move[0] < TREADMILL, "a planted foot slides back a step's length"
+
+
+@pytest.mark.needs_model
 @pytest.mark.xfail(strict=True, reason=(
-    "known limitation: on these standing-to-standing 2 m walks the network slides a foot backwards on the floor "
-    "while predicting contact (a treadmill step: 4.3 cm on the renamed training skeleton, 33-37 cm on the Rigify "
-    "meta-rig and the Mixamo rig); the lock holds it for a few frames, then the hips have left it and it lets go"))
+    "known limitation: a planted foot still moves 4.3-5.0 cm on these standing-to-standing 2 m walks: the ball "
+    "slides 3-6 cm while it lands (the contact rises above 0.5 before the network's foot is slow enough to lock), "
+    "and a toe-locked foot's ankle swings with the network's foot yaw while the heel is still down"))
 @pytest.mark.parametrize("family", FAMILIES)
 def test_planted_feet_stay_on_other_rigs(rigify_enabled, quality_model, family):
     _, _, move = _fill(family, quality_model)

@@ -65,3 +65,50 @@ def test_choice_prefers_scale_one_on_ties_and_the_cheapest_otherwise():
     assert timing.choose([0.1, 0.1, 0.1], scales, 0.05) == 1
     assert timing.choose([0.3, 0.4, 0.05], scales, 0.05) == 2
     assert timing.choose([0.3, 0.31, 0.4], scales, 0.05) == 1     # 0.01 better is not worth 0.32 octaves (0.016)
+
+
+def _feet(ankle_xz, ball_xz):
+    """(K, 2) ankle and ball tracks of one leg, the other leg standing still -> (K, 2, 2, 2)."""
+    K = len(ankle_xz)
+    f = np.zeros((K, 2, 2, 2))
+    f[:, 0, 0], f[:, 0, 1] = ankle_xz, ball_xz
+    f[:, 1, 0], f[:, 1, 1] = [0.3, 0.0], [0.3, 0.15]
+    return f
+
+
+def test_planted_slide_counts_standing_feet_that_move():
+    K = 11
+    still = np.zeros((K, 2))
+    glide = np.zeros((K, 2))
+    glide[:, 1] = -0.03 * np.arange(K)              # sliding back 3 cm per frame
+    on = np.ones((K, 2))
+    assert timing.planted_slide(_feet(still, still + [0, 0.15]), on) == 0.0
+    assert timing.planted_slide(_feet(glide, glide + [0, 0.15]), on) == pytest.approx(0.3)
+    off = on.copy()
+    off[:, 0] = 0.0                                 # a swinging foot may move: no contact, no slide
+    assert timing.planted_slide(_feet(glide, glide + [0, 0.15]), off) == 0.0
+    half = on.copy()
+    half[:, 0] = 0.5
+    assert timing.planted_slide(_feet(glide, glide + [0, 0.15]), half) == pytest.approx(0.15)
+
+
+def test_planted_slide_lets_a_rolling_foot_pivot_on_its_ball():
+    K = 11
+    ball = np.tile([0.0, 0.15], (K, 1))
+    ankle = np.zeros((K, 2))
+    ankle[:, 1] = 0.005 * np.arange(K)              # the heel rises and swings toward the held ball
+    assert timing.planted_slide(_feet(ankle, ball), np.ones((K, 2))) == 0.0
+
+
+def test_slide_cost_is_a_share_of_the_key_distance():
+    s = np.array([0.0, 0.9, 0.0])
+    assert timing.slide_cost(0.2, s, s + [0.0, 0.0, 2.0]) == pytest.approx(0.1)
+    assert timing.slide_cost(0.2, s, s + [0.0, 0.3, 0.1]) == pytest.approx(0.2 / timing.MIN_DISTANCE_M)
+
+
+@pytest.mark.parametrize("weight", [-0.5, float("nan"), float("inf"), "1"])
+def test_slide_weight_must_be_a_finite_number_at_least_zero(weight):
+    from model_runtime.types import FillOptions
+
+    with pytest.raises(ValueError, match="timing_slide_weight must be a finite number >= 0"):
+        FillOptions(timing_slide_weight=weight)
