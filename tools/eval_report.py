@@ -116,7 +116,8 @@ def run(a, draw_strip: bool = True) -> tuple[dict, dict, str]:
     info = {"model": ev.shown_path(models["main"].session.path),
             "model_name": models["main"].info.get("name"),
             "trained_max_gap_frames": models["main"].info.get("trained_max_gap_frames"),
-            "model_no_phase": ev.shown_path(models["no_phase"].session.path) if models["no_phase"] else None,
+            "model_no_phase": (ev.shown_path(models["no_phase"].session.path)
+                               if models["no_phase"] and "model_no_phase" in hist_methods + cold_methods else None),
             "norm_stats": ev.shown_path(a.norm_stats or ev.NORM_STATS_PATH), "limit": a.limit,
             "seconds": round(time.monotonic() - t0), "strip_caption": caption,
             "machine": f"{os.cpu_count()} CPU cores, load average {load:.1f} at the start, "
@@ -129,6 +130,8 @@ def add_to_saved(saved: dict, results: dict, info: dict) -> dict:
     the saved ones): a method run at only some lengths replaces the saved numbers at those lengths (a runtime
     change that only touches them)."""
     for key in ("model", "model_no_phase", "limit"):
+        if key == "model_no_phase" and info.get(key) is None:
+            continue                              # this run did not use a no-phase model
         if saved["info"].get(key) != info.get(key):
             raise SystemExit(f"eval_report: --add-to-json: {key} differs from the saved run "
                              f"({saved['info'].get(key)!r} vs {info.get(key)!r}); rerun everything instead")

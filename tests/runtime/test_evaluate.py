@@ -266,3 +266,22 @@ def test_a_later_run_at_some_lengths_replaces_only_those():
                                         "lengths": [5]}]
     with pytest.raises(SystemExit, match="lengths"):
         eval_report.add_to_saved(merged, {"history": run(["model"], (60,), 3.0)}, dict(info))
+
+
+def test_a_later_run_without_the_no_phase_model_may_add_to_a_run_with_it():
+    """eval_report --add-to-json with methods that do not use the no-phase model is accepted whatever no-phase
+    model the saved run had; one that used another no-phase model is refused."""
+    from tools import eval_report
+
+    def run(methods, value):
+        return {"methods": methods, "lengths": {"60": {m: {"L2Q": value} for m in methods}}}
+
+    info = {"model": "m.onnx", "model_no_phase": "nophase.onnx", "limit": None, "seconds": 1, "machine": "x"}
+    saved = {"info": dict(info), "results": {"history": run(["model", "model_no_phase"], 1.0)}}
+    merged = eval_report.add_to_saved(saved, {"history": run(["model_no_ik"], 2.0)},
+                                      dict(info, model_no_phase=None))
+    assert merged["results"]["history"]["lengths"]["60"]["model_no_ik"]["L2Q"] == 2.0
+    assert merged["info"]["model_no_phase"] == "nophase.onnx"
+    with pytest.raises(SystemExit, match="model_no_phase differs"):
+        eval_report.add_to_saved(saved, {"history": run(["model_no_phase"], 2.0)},
+                                 dict(info, model_no_phase="other.onnx"))
