@@ -21,11 +21,13 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
+import shutil
 import time
 
 import numpy as np
 
 from model_runtime import GapRequest, Inbetweener, quat
+from model_runtime.phase_init import path_beside
 from model_runtime.skeleton import SKELETON
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
@@ -126,6 +128,22 @@ def verdict(table: dict) -> tuple[bool, list[str]]:
     return ok, rows
 
 
+def with_initializer(fp32: pathlib.Path, int8: pathlib.Path) -> None:
+    """Put the float32 model's phase initializer (``phase_init.onnx`` beside it) beside the int8 model, so the
+    runtime starts the int8 model's gaps from the same phases (without it they start from zeros)."""
+    src, dst = path_beside(fp32), path_beside(int8)
+    if src.is_file() and src.resolve() != dst.resolve():
+        shutil.copyfile(src, dst)
+
+
+def same_initializer(fp32: pathlib.Path, int8: pathlib.Path) -> None:
+    """Refuse to compare models whose runtimes would start from different phases (SystemExit)."""
+    a, b = path_beside(fp32), path_beside(int8)
+    if a.is_file() != b.is_file() or (a.is_file() and a.read_bytes() != b.read_bytes()):
+        raise SystemExit(f"int8_gate: {fp32} and {int8} do not have the same phase initializer beside them "
+                         f"({a.name}); copy the float32 model's next to the int8 model")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--fp32", type=pathlib.Path, default=MODELS / "phasebetween.onnx")
@@ -139,7 +157,9 @@ def main(argv=None) -> int:
         from training.quantize import DEFAULT_OUT, quantize_model
         a.int8 = DEFAULT_OUT
         print(f"{a.int8}: {quantize_model(a.fp32, a.int8)['precision']}")
+        with_initializer(a.fp32, a.int8)
     fp32, int8 = (Inbetweener.load(p, threads=a.threads) for p in (a.fp32, a.int8))
+    same_initializer(a.fp32, a.int8)
     for m in (fp32, int8):
         m.max_gap_s = max(m.max_gap_s, 4.0)
     par = parity_and_drift(fp32, int8)
