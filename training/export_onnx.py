@@ -53,6 +53,12 @@ def load_model(run: str, checkpoint: pathlib.Path | None = None) -> tuple[MoE, d
     return model, st
 
 
+def trained_max_gap(sample_config: dict) -> int:
+    """The longest target offset (frames) the run's samples had."""
+    long = sample_config.get("long_share", 0.0) > 0.0
+    return max(FT.MAX_TARGET_FRAMES, int(sample_config.get("long_target", 0))) if long else FT.MAX_TARGET_FRAMES
+
+
 def info_dict(st: dict, model: MoE, metrics: dict | None, run: str) -> dict:
     return {
         "name": "PhaseBetween MoE in-betweener" + (" (no-phase ablation)" if st["moe_config"]["zero_gating"] else ""),
@@ -64,7 +70,7 @@ def info_dict(st: dict, model: MoE, metrics: dict | None, run: str) -> dict:
                          "training part minus the validation split in training/validation_split.txt",
         "fps": FT.FPS,
         "max_gap_s": MAX_GAP_S,
-        "trained_max_gap_frames": FT.MAX_TARGET_FRAMES,
+        "trained_max_gap_frames": trained_max_gap(st["sample_config"]),
         "parameters": n_parameters(model),
         "epochs": st["epoch"],
         "training_config": {"moe": st["moe_config"], "samples": st["sample_config"], "args": st["args"]},

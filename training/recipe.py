@@ -18,7 +18,8 @@ DIR = pathlib.Path(__file__).resolve().parent / "recipes"
 SCRIPTS = {
     "train_pae": ("epochs", "samples", "batch", "lr", "seed"),
     "train_moe": ("epochs", "samples", "batch", "lr", "wd", "experts", "hidden", "seed", "zero_phase",
-                  "fresh_share", "phaseless_history", "init_from", "norm_samples", "val_samples"),
+                  "fresh_share", "phaseless_history", "init_from", "norm_samples", "val_samples", "long_share",
+                  "long_target"),
     "phase_init": ("epochs", "samples", "batch", "lr", "hidden", "seed"),
 }
 STAGES = {"pae": "train_pae", "moe": "train_moe", "moe_ft": "train_moe", "phase_init": "phase_init"}

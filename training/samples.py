@@ -2,7 +2,8 @@
 
 A :class:`SampleBank` holds every take (standard and mirrored) as flat arrays
 and draws random samples: a frame i, an integer target offset k in 1..60
-(never past the take's end), and, for a share of samples, a cold start
+(never past the take's end; for a share ``long_share`` of them in
+1..``long_target``), and, for a share of samples, a cold start
 (history before a frame s <= i frozen: root held still, zero velocities,
 contacts from the pose at s, phases zero).  Features are packed with
 ``model_runtime.features`` so training and runtime share one definition.
@@ -37,6 +38,8 @@ class SampleConfig:
     fresh_share: float = 0.0     # share of cold / phaseless samples at age 0 (all phase keys zero)
     phaseless_history: float = 0.0   # share of samples with history whose phases start at the key
     zero_phase: bool = False     # ablation: gating input zeroed
+    long_share: float = 0.0      # share of samples whose target offset is drawn from 1..long_target instead
+    long_target: int = 120       # (gaps longer than max_target: the time to target the runtime feeds them)
 
 
 class SampleBank:
@@ -102,6 +105,10 @@ class SampleBank:
         i = (rng.random(n) * (self.lens[seq] - 2)).astype(np.int64)
         kmax = np.minimum(cfg.max_target, self.lens[seq] - 1 - i)
         k = 1 + (rng.random(n) * kmax).astype(np.int64)
+        if cfg.long_share > 0.0:             # (drawn only then: the default keeps its random stream)
+            long = rng.random(n) < cfg.long_share
+            k_long = 1 + (rng.random(n) * np.minimum(cfg.long_target, self.lens[seq] - 1 - i)).astype(np.int64)
+            k = np.where(long, k_long, k)
         cold = rng.random(n) < cfg.cold_share
         age = np.where(cold, self._ages(rng, n, cfg), -1)
         age = np.minimum(age, i)   # history cannot start before the take

@@ -157,6 +157,9 @@ def parser() -> argparse.ArgumentParser:
                     help="end this invocation once N epochs are done (rerun to resume)")
     ap.add_argument("--norm-samples", type=int, default=RECIPE["norm_samples"],
                     help="samples for the z-score statistics")
+    ap.add_argument("--long-share", type=float, default=RECIPE["long_share"],
+                    help="share of samples with target offsets up to --long-target frames (longer gaps)")
+    ap.add_argument("--long-target", type=int, default=RECIPE["long_target"])
     ap.add_argument("--val-samples", type=int, default=RECIPE["val_samples"],
                     help="validation samples with history (half as many cold starts)")
     return ap
@@ -168,7 +171,8 @@ def train(a, bank: SampleBank, vbank: SampleBank, rdir) -> dict:
     ckpt = rdir / "checkpoint.pt"
     torch.manual_seed(a.seed)
     torch.set_num_threads(a.threads)
-    scfg = SampleConfig(zero_phase=a.zero_phase, fresh_share=a.fresh_share, phaseless_history=a.phaseless_history)
+    scfg = SampleConfig(zero_phase=a.zero_phase, fresh_share=a.fresh_share, phaseless_history=a.phaseless_history,
+                        long_share=a.long_share, long_target=a.long_target)
     mcfg = MoEConfig(experts=a.experts, hidden=a.hidden, zero_gating=a.zero_phase)
     model = MoE(mcfg)
     opt = torch.optim.AdamW(model.parameters(), lr=a.lr, weight_decay=0.0)

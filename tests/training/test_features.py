@@ -256,3 +256,21 @@ def test_default_samples_zero_only_the_phases_before_a_cold_start(bank):
     key_frames = i[:, None] + FT.KEY_STEP * (np.arange(FT.TRAJ_KEYS) - FT.TRAJ_KEYS // 2)[None]
     start = np.where(age >= 0, i - age, -10**9)
     assert np.array_equal(np.all(amp == 0.0, axis=-1), key_frames < start[:, None])
+
+
+def test_a_long_share_draws_target_offsets_past_max_target(bank):
+    """long_share: that share of samples draws its target offset from 1..long_target (never past the take's
+    end), the rest from 1..max_target; off (the default), the draw is exactly the one before the option.
+    (Offsets scaled down to the short fixture takes: max_target 10, long_target 30.)"""
+    cfg = SampleConfig(max_target=10, long_share=0.3, long_target=30)
+    seq, i, k, *_ = bank.draw(np.random.default_rng(13), 4000, cfg)
+    assert np.all(k >= 1) and np.all(k <= 30) and np.all(i + k <= bank.lens[seq] - 1)
+    room = bank.lens[seq] - 1 - i >= 30                  # samples with room for a long offset
+    assert room.sum() > 500
+    far = (k > 10)[room].mean()                          # expected 0.3 x 2/3: two thirds of 1..30 lie past 10
+    assert 0.15 < far < 0.25
+    plain = bank.draw(np.random.default_rng(13), 4000, SampleConfig())
+    off = bank.draw(np.random.default_rng(13), 4000, SampleConfig(long_share=0.0, long_target=30))
+    for a, b in zip(plain, off, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert plain[2].max() <= FT.MAX_TARGET_FRAMES

@@ -18,7 +18,10 @@ REPO = Path(__file__).resolve().parents[2]
 MODELS = REPO / "phasebetween_addon" / "models"
 PARSERS = {"train_pae": train_pae.parser, "train_moe": train_moe.parser, "phase_init": phase_init.parser}
 # train_moe options added after the shipped base run was trained: its metadata does not record them
-NEWER_THAN_THE_BASE_RUN = {"fresh_share", "phaseless_history", "init_from", "norm_samples", "val_samples"}
+NEWER_THAN_THE_BASE_RUN = {"fresh_share", "phaseless_history", "init_from", "norm_samples", "val_samples",
+                           "long_share", "long_target"}
+# ... and after the shipped fine-tuning: off in its recipe (long_share 0), as it was trained
+NEWER_THAN_THE_FINE_TUNE = {"long_share", "long_target"}
 
 
 def shipped_info(name: str) -> dict:
@@ -50,6 +53,9 @@ def test_the_moe_recipes_are_what_the_shipped_model_was_trained_with():
         if key == "init_from":     # the shipped run started from the previous release's export of the base run
             assert ft_args[key] == "phasebetween_addon/models/phasebetween.onnx"
             assert value == "runs/moe/checkpoint.pt"
+            continue
+        if key in NEWER_THAN_THE_FINE_TUNE and key not in ft_args:
+            assert ft["long_share"] == 0.0, key
             continue
         assert ft_args[key] == value, key
     base_args, moe = base["training_config"]["args"], recipe.load("moe")
