@@ -11,6 +11,7 @@ nothing non-finite is ever returned.
 """
 from __future__ import annotations
 
+import collections
 import math
 import os
 
@@ -100,7 +101,7 @@ class Inbetweener:
             raise InferenceError(f"the model produced invalid values (NaN/inf) for gap(s) {bad}; nothing was "
                                  "changed. Try keys closer together, a shorter gap or another style.")
         by_gap: dict[int, list] = {}
-        n_cand = {i: sum(1 for j, _ in cand if j == i) for i in run_idx}
+        n_cand = collections.Counter(i for i, _ in cand)
         for (i, sc), r in zip(cand, rolled, strict=False):
             weight = opts.timing_slide_weight if n_cand[i] > 1 else 0.0      # nothing to choose: no slide needed
             by_gap.setdefault(i, []).append(self._candidate(clean[i], sc, r, weight))

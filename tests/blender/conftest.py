@@ -43,6 +43,16 @@ def addon():
     assert not hasattr(bpy.types.Object, "phasebetween")
 
 
+
+@pytest.fixture()
+def rigify_enabled(addon):
+    """Blender's bundled Rigify add-on enabled for one test."""
+    import bpy
+
+    bpy.ops.preferences.addon_enable(module="rigify")
+    yield
+    bpy.ops.preferences.addon_disable(module="rigify")   # its load_post handler would outlive the test
+
 @pytest.fixture()
 def model(addon, tiny_model):
     """The cached Inbetweener the operator will use for ``model_path=tiny_model``."""

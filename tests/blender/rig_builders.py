@@ -227,3 +227,14 @@ def keyed_mixamo():
     h.select_keys(ob, (KEY_A, KEY_B))
     bpy.context.view_layer.objects.active = ob
     return ob
+
+
+def parents_first(bones):
+    """(name, parent, ...) bone rows reordered so every parent comes before its children."""
+    done, out = set(), []
+    while len(out) < len(bones):
+        for b in bones:
+            if b[0] not in done and (b[1] is None or b[1] in done):
+                out.append(b)
+                done.add(b[0])
+    return out

@@ -37,13 +37,6 @@ class Keyed:
         return [self.rig_map[f"{j}_{s}"] for j in ("Foot", "Toes") for s in ("L", "R")]
 
 
-@pytest.fixture()
-def rigify_enabled(addon):
-    bpy.ops.preferences.addon_enable(module="rigify")
-    yield
-    bpy.ops.preferences.addon_disable(module="rigify")   # its load_post handler would outlive the test
-
-
 def _build(family: str) -> Keyed:
     from phasebetween_addon import rig_io
 

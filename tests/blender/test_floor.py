@@ -36,16 +36,6 @@ RIGS = {
 }
 
 
-def _parents_first(bones):
-    done, out = set(), []
-    while len(out) < len(bones):
-        for b in bones:
-            if b[0] not in done and (b[1] is None or b[1] in done):
-                out.append(b)
-                done.add(b[0])
-    return out
-
-
 def _rig(kind: str, fmt: str, folder):
     """(armature, skin, joint -> bone) in a fresh file: built, skinned, optionally exported and imported."""
     from phasebetween_addon import rig_io
@@ -54,7 +44,7 @@ def _rig(kind: str, fmt: str, folder):
     if RIGS[kind] is None:
         bones = [b for b in rb.mixamo_bones() if "Prop" not in b[0]]
     else:
-        bones = _parents_first(humanoid("b_lr", extras=False, **RIGS[kind])[0])
+        bones = rb.parents_first(humanoid("b_lr", extras=False, **RIGS[kind])[0])
     rolls = np.random.default_rng(7).uniform(-math.pi, math.pi, len(bones))
     ob = rb.new_armature("Char", bones, rolls)
     rig_map = rig_io.detect_rig_map(ob).bones

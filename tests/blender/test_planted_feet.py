@@ -32,16 +32,6 @@ MIN_RUN = 5           # frames: shorter contacts are touches, not plants
 FAMILIES = ("rigify_metarig", "mixamo", "training_renamed")
 
 
-def _parents_first(bones):
-    done, out = set(), []
-    while len(out) < len(bones):
-        for b in bones:
-            if b[0] not in done and (b[1] is None or b[1] in done):
-                out.append(b)
-                done.add(b[0])
-    return out
-
-
 def _build(family: str):
     from phasebetween_addon import rig_io
 
@@ -51,18 +41,11 @@ def _build(family: str):
     elif family == "mixamo":
         ob = rb.mixamo_rig()
     else:
-        bones = _parents_first(humanoid("b_lr", extras=False)[0])
+        bones = rb.parents_first(humanoid("b_lr", extras=False)[0])
         ob = rb.new_armature("Char", bones, np.random.default_rng(3).uniform(-math.pi, math.pi, len(bones)))
     rig_map = rig_io.detect_rig_map(ob)
     assert not rig_map.missing_required, rig_map
     return ob, rig_map.bones
-
-
-@pytest.fixture()
-def rigify_enabled(addon):
-    bpy.ops.preferences.addon_enable(module="rigify")
-    yield
-    bpy.ops.preferences.addon_disable(module="rigify")   # its load_post handler would outlive the test
 
 
 def _runs(mask):

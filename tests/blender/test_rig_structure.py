@@ -74,13 +74,6 @@ def _build(family: str, naming: str):
     return ob, {j: table[b] if b else None for j, b in before.bones.items()}
 
 
-@pytest.fixture()
-def rigify_enabled(addon):
-    bpy.ops.preferences.addon_enable(module="rigify")
-    yield
-    bpy.ops.preferences.addon_disable(module="rigify")
-
-
 @pytest.mark.parametrize("naming", RENAMINGS)
 def test_renamed_mixamo_rig_every_joint(addon, naming):
     from tests.blender.test_rig_map import draw_rig_panel
