@@ -30,6 +30,42 @@ def _table(metrics: dict) -> list[str]:
     return rows
 
 
+def _runs(info: dict) -> list[dict]:
+    """The model's run and the runs it was fine-tuned from (nested ``base_model``), the base run first."""
+    chain, run = [], info
+    while run:
+        chain.append(run)
+        run = run.get("base_model")
+    return chain[::-1]
+
+
+def _fine_tuning_lines(info: dict) -> list[str]:
+    """How the weights got here: the base run, then each fine-tuning with what its samples draw differently."""
+    chain = _runs(info)
+    if len(chain) < 2:
+        return []
+    base = chain[0]
+    bargs = ((base.get("training_config") or {}).get("args") or {})
+    total = sum(r.get("epochs") or 0 for r in chain)
+    stages = []
+    for run in chain[1:]:
+        cfg = run.get("training_config") or {}
+        args, scfg = cfg.get("args") or {}, cfg.get("samples") or {}
+        text = (f"{run.get('epochs')} epochs x {args.get('samples')} samples (lr {args.get('lr')}, cosine) drawing the "
+                "phases as the runtime has them: every phase key zero at a gap's first step "
+                f"({100 * scfg.get('fresh_share', 0):.0f} % of cold starts), and "
+                f"{100 * scfg.get('phaseless_history', 0):.0f} % of the samples with history without phases before "
+                "the key")
+        if scfg.get("long_share", 0) > 0:
+            text += (f"; {100 * scfg['long_share']:.0f} % of the samples with target offsets up to "
+                     f"{scfg.get('long_target')} frames (longer gaps), the rest up to 60")
+        stages.append(text)
+    return [f"- Fine-tuned from a base run of {base.get('epochs')} epochs x {bargs.get('samples')} samples "
+            f"(lr {bargs.get('lr')}, cosine), {total} epochs in all, in "
+            f"{'one stage' if len(stages) == 1 else f'{len(stages)} stages'}: "
+            + "; then ".join(stages) + "."]
+
+
 def write_card(model: pathlib.Path) -> pathlib.Path:
     import onnx
     m = onnx.load(str(model), load_external_data=False)
@@ -73,16 +109,8 @@ def write_card(model: pathlib.Path) -> pathlib.Path:
         f"- Epochs {info['epochs']} x {cfg['args']['samples']} samples, batch {cfg['args']['batch']}, "
         f"AdamW lr {cfg['args']['lr']} (cosine), seed {cfg['args']['seed']}.",
     ]
-    base = info.get("base_model")
-    if base:
-        bargs = ((base.get("training_config") or {}).get("args") or {})
-        scfg = cfg.get("samples", {})
-        lines.append(f"- Fine-tuned from a base run of {base.get('epochs')} epochs x {bargs.get('samples')} samples "
-                     f"(lr {bargs.get('lr')}, cosine), {base.get('epochs', 0) + info['epochs']} epochs in all. The "
-                     "fine-tuning draws the phases as the runtime has them: every phase key zero at a gap's first "
-                     f"step ({100 * scfg.get('fresh_share', 0):.0f} % of cold starts), and "
-                     f"{100 * scfg.get('phaseless_history', 0):.0f} % of the samples with history without phases "
-                     "before the key.")
+    base = _runs(info)[0] if info.get("base_model") else None      # the base run, for its losses
+    lines += _fine_tuning_lines(info)
     stages = json.loads(meta.get(contract.KEY_RECIPE, "[]"))
     if stages:
         named = [f"`training/recipes/{s['stage']}.toml`" if s.get("stage") else "settings of its own" for s in stages]

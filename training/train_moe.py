@@ -111,8 +111,9 @@ def evaluate(model, Xv, Yv):
 
 
 def starting_point(path: pathlib.Path) -> tuple[dict, dict]:
-    """(MoE state dict with the z-score buffers, base run info {epochs, history, training_config, recipe}) of an
-    exported ``.onnx`` model or a ``checkpoint.pt`` (a bare state dict has no run info: its values are None)."""
+    """(MoE state dict with the z-score buffers, base run info {epochs, history, training_config, base_model,
+    recipe}) of an exported ``.onnx`` model or a ``checkpoint.pt``; base_model is the run it was fine-tuned from,
+    if any, so that a chain of fine-tunings keeps every run (a bare state dict has no run info: None)."""
     if path.suffix == ".onnx":
         import onnx
         from onnx import numpy_helper
@@ -122,13 +123,16 @@ def starting_point(path: pathlib.Path) -> tuple[dict, dict]:
         meta = {p.key: p.value for p in m.metadata_props}
         info = json.loads(meta.get(contract.KEY_INFO, "{}"))
         stages = json.loads(meta.get(contract.KEY_RECIPE, "[]"))
-        return state, {**{k: info.get(k) for k in ("epochs", "history", "training_config")}, "recipe": stages}
+        return state, {**{k: info.get(k) for k in ("epochs", "history", "training_config", "base_model")},
+                       "recipe": stages}
     st = torch.load(path, weights_only=True)
     if "model" not in st:
         return st, {"epochs": None, "history": None, "training_config": None, "recipe": []}
     return st["model"], {"epochs": st.get("epoch"), "history": st.get("history"),
                          "training_config": {"moe": st.get("moe_config"), "samples": st.get("sample_config"),
                                              "args": st.get("args")},
+                         "base_model": ({k: v for k, v in st["base_info"].items() if k != "recipe"}
+                                        if st.get("base_info") else None),
                          "recipe": recipe.stages(st)}
 
 

@@ -354,6 +354,29 @@ def test_the_fine_tuned_export_names_its_base_run_in_metadata_and_card(banks, wo
            "`phasebetween.recipe`" in card
 
 
+def test_a_fine_tuning_of_a_fine_tuned_export_keeps_every_run(banks, work, exported):
+    """The shipped model's chain: base run -> fine-tuning -> longer gaps, each started from the previous export.
+    The metadata nests every run under base_model, and the card counts every epoch."""
+    from training.model_card import write_card
+    batch = banks[1].sample(np.random.default_rng(3), 64)[0]
+    ft = work / "chain_ft"
+    moe_train(banks, ft, "--init-from", str(exported), "--epochs", "1", "--lr", "1e-4", "--fresh-share", "0.3")
+    ft_model = export_onnx.export("chain_ft", work / "chain" / "ft.onnx", None, batch, ft / "checkpoint.pt")
+    long = work / "chain_long"
+    moe_train(banks, long, "--init-from", str(ft_model), "--epochs", "1", "--lr", "1e-4", "--fresh-share", "0.3",
+              "--long-share", "0.3", "--long-target", "90")
+    out = export_onnx.export("chain_long", work / "chain" / "long.onnx", None, batch, long / "checkpoint.pt")
+    info = json.loads({p.key: p.value for p in onnx.load(str(out)).metadata_props}["phasebetween.info"])
+    assert info["run"] == "chain_long" and info["trained_max_gap_frames"] == 90
+    assert info["base_model"]["training_config"]["samples"]["fresh_share"] == 0.3
+    assert info["base_model"]["training_config"]["samples"]["long_share"] == 0.0
+    assert info["base_model"]["base_model"]["epochs"] == 2
+    assert info["base_model"]["base_model"]["training_config"]["args"]["lr"] == 3e-3
+    card = write_card(out).read_text()
+    assert "Fine-tuned from a base run of 2 epochs" in card and "4 epochs in all, in 2 stages" in card
+    assert "30 % of the samples with target offsets up to 90 frames" in card
+
+
 # ---------------------------------------------------------------- phase initializer
 PHASE_INIT_ARGS = ["--epochs", "2", "--samples", "4096", "--batch", "256", "--hidden", "32", "--threads", "1"]
 
