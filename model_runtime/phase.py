@@ -53,7 +53,8 @@ def update_samples(samples, pred, dt: float = 1.0 / 30.0, stability: float = 0.5
     u = samples[..., 0:2].view(np.complex128)[..., 0]
     u_adv = u * np.exp(samples[..., 3] * (-2j * np.pi * dt))                # advanced by F dt cycles
     # signed angle from u_adv to (x, y) in (-pi, pi]: 2 pi wrap(phi_pred - phi_adv) (0 when (x, y) = 0)
-    turn = np.angle(u_adv * pred[..., 0:2].view(np.complex128)[..., 0].conj())
+    z = u_adv * pred[..., 0:2].view(np.complex128)[..., 0].conj()
+    turn = np.arctan2(z.imag, z.real)                                       # np.angle(z), without its wrapper
     np.multiply(u_adv, np.exp(turn * (-1j * stability)), out=u)
 
 
