@@ -76,7 +76,7 @@ def info_dict(st: dict, model: MoE, metrics: dict | None, run: str) -> dict:
         "training_config": {"moe": st["moe_config"], "samples": st["sample_config"], "args": st["args"]},
         "history": st["history"],
         # a fine-tuning run: the run it started from (else None); its recipe is in the recipe metadata
-        "base_model": {k: v for k, v in st["base_info"].items() if k != "recipe"} if st.get("base_info") else None,
+        "base_model": recipe.base_run(st),
         "validation_metrics": metrics or {},
     }
 

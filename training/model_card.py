@@ -39,9 +39,9 @@ def _runs(info: dict) -> list[dict]:
     return chain[::-1]
 
 
-def _fine_tuning_lines(info: dict) -> list[str]:
-    """How the weights got here: the base run, then each fine-tuning with what its samples draw differently."""
-    chain = _runs(info)
+def _fine_tuning_lines(chain: list[dict]) -> list[str]:
+    """How the weights got here (``_runs``' chain): the base run, then each fine-tuning with what its samples
+    draw differently."""
     if len(chain) < 2:
         return []
     base = chain[0]
@@ -109,8 +109,9 @@ def write_card(model: pathlib.Path) -> pathlib.Path:
         f"- Epochs {info['epochs']} x {cfg['args']['samples']} samples, batch {cfg['args']['batch']}, "
         f"AdamW lr {cfg['args']['lr']} (cosine), seed {cfg['args']['seed']}.",
     ]
-    base = _runs(info)[0] if info.get("base_model") else None      # the base run, for its losses
-    lines += _fine_tuning_lines(info)
+    chain = _runs(info)
+    base = chain[0] if len(chain) > 1 else None      # the base run, for its losses
+    lines += _fine_tuning_lines(chain)
     stages = json.loads(meta.get(contract.KEY_RECIPE, "[]"))
     if stages:
         named = [f"`training/recipes/{s['stage']}.toml`" if s.get("stage") else "settings of its own" for s in stages]

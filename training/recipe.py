@@ -72,6 +72,13 @@ def stages(checkpoint: dict) -> list[dict]:
     return list((checkpoint.get("base_info") or {}).get("recipe") or []) + own
 
 
+def base_run(checkpoint: dict) -> dict | None:
+    """The run a checkpoint's weights were fine-tuned from: its ``base_info`` without the recipes (those are
+    :func:`stages`), or None for a run from random weights."""
+    base = checkpoint.get("base_info")
+    return {k: v for k, v in base.items() if k != "recipe"} if base else None
+
+
 def differences(recorded: dict, current: dict) -> list[str]:
     """'key: checkpoint X, now Y' for every setting that differs (keys of either side)."""
     return [f"{k}: checkpoint {recorded.get(k)!r}, now {current.get(k)!r}"

@@ -127,12 +127,11 @@ def starting_point(path: pathlib.Path) -> tuple[dict, dict]:
                        "recipe": stages}
     st = torch.load(path, weights_only=True)
     if "model" not in st:
-        return st, {"epochs": None, "history": None, "training_config": None, "recipe": []}
+        return st, {"epochs": None, "history": None, "training_config": None, "base_model": None, "recipe": []}
     return st["model"], {"epochs": st.get("epoch"), "history": st.get("history"),
                          "training_config": {"moe": st.get("moe_config"), "samples": st.get("sample_config"),
                                              "args": st.get("args")},
-                         "base_model": ({k: v for k, v in st["base_info"].items() if k != "recipe"}
-                                        if st.get("base_info") else None),
+                         "base_model": recipe.base_run(st),
                          "recipe": recipe.stages(st)}
 
 
