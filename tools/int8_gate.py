@@ -1,10 +1,11 @@
 """The int8 model's quality gate: compare it with the float32 model it was quantized from.
 
-    python tools/int8_gate.py [--fp32 phasebetween_addon/models/phasebetween.onnx] [--int8 PATH]
-                              [--json docs/int8_gate.json] [--limit N] [--threads 1]
+    python tools/int8_gate.py [--fp32 phasebetween_addon/models/float32/phasebetween.onnx] [--int8 PATH]
+                              [--json docs/int8_gate.json] [--limit N] [--threads 1] [--ship]
 
-Without ``--int8`` the float32 model is first quantized by ``training.quantize`` (its default layers) into
-``build/int8/phasebetween.onnx``.
+The float32 model is the training export (``training.export_onnx``); the extension ships
+``phasebetween_addon/models/phasebetween.onnx``. Without ``--int8`` the float32 model is first quantized by
+``training.quantize`` (its default layers, calibrated on training takes) into ``build/int8/phasebetween.onnx``.
 
 1. Metrics: L2P, L2Q and foot skate of both models (method ``model``, the shipped runtime) on the validation
    split's windows (tools/evaluate.py) at 30, 60 and 120 frames, cold start and with history. The gate holds
@@ -14,7 +15,11 @@ Without ``--int8`` the float32 model is first quantized by ``training.quantize``
 3. Rollout drift: the same 120-frame gaps (validation takes) filled by both models; mean and largest joint
    distance (cm) at frames 30, 60, 90, 119 and over the whole gap.
 
-Prints a markdown table, writes the JSON; exit status 1 when the gate fails.
+Prints a markdown table, writes the JSON; exit status 1 when the gate fails. With ``--ship`` (the last step of
+``python -m training.pipeline``) the verdict is carried out: the int8 model, or the float32 model when the gate
+fails, becomes the shipped model, with a fresh model card; the phase initializer beside the shipped model
+(``training.phase_init`` exports it there) is the one both models are measured with. The exit status is then
+0 either way.
 """
 from __future__ import annotations
 
@@ -33,6 +38,8 @@ from model_runtime.skeleton import SKELETON
 REPO = pathlib.Path(__file__).resolve().parents[1]
 
 MODELS = REPO / "phasebetween_addon" / "models"
+SHIPPED = MODELS / "phasebetween.onnx"
+FLOAT32 = MODELS / "float32" / "phasebetween.onnx"
 LENGTHS = (30, 60, 120)
 METRICS = ("L2P", "L2Q", "foot_skate")
 TOLERANCE = 0.01          # int8 may be at most 1 % worse than float32 on every metric
@@ -144,19 +151,36 @@ def same_initializer(fp32: pathlib.Path, int8: pathlib.Path) -> None:
                          f"({a.name}); copy the float32 model's next to the int8 model")
 
 
+def ship(fp32: pathlib.Path, int8: pathlib.Path, passes: bool, shipped: pathlib.Path = SHIPPED) -> pathlib.Path:
+    """Make the int8 model (``passes``) or the float32 one the shipped model and write its model card; returns
+    the shipped path."""
+    from training.model_card import write_card
+
+    src = int8 if passes else fp32
+    if src.resolve() != shipped.resolve():
+        tmp = shipped.with_suffix(".tmp")
+        shutil.copyfile(src, tmp)
+        tmp.replace(shipped)
+    write_card(shipped)
+    return shipped
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--fp32", type=pathlib.Path, default=MODELS / "phasebetween.onnx")
+    ap.add_argument("--fp32", type=pathlib.Path, default=FLOAT32)
     ap.add_argument("--int8", type=pathlib.Path, default=None, help="int8 model (default: quantize --fp32)")
     ap.add_argument("--json", type=pathlib.Path, default=REPO / "docs" / "int8_gate.json")
     ap.add_argument("--limit", type=int, default=None, help="at most this many windows per length (quick look)")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--ship", action="store_true", help=f"ship the winner as {SHIPPED.relative_to(REPO)}")
     a = ap.parse_args(argv)
     t0 = time.monotonic()
+    if a.ship:                       # the pipeline's phase initializer, exported beside the shipped model
+        with_initializer(SHIPPED, a.fp32)
     if a.int8 is None:
-        from training.quantize import DEFAULT_OUT, quantize_model
+        from training.quantize import DEFAULT_OUT, calibrate, quantize_model
         a.int8 = DEFAULT_OUT
-        print(f"{a.int8}: {quantize_model(a.fp32, a.int8)['precision']}")
+        print(f"{a.int8}: {quantize_model(a.fp32, a.int8, calibration=calibrate(a.fp32))['precision']}")
         with_initializer(a.fp32, a.int8)
     fp32, int8 = (Inbetweener.load(p, threads=a.threads) for p in (a.fp32, a.int8))
     same_initializer(a.fp32, a.int8)
@@ -182,6 +206,9 @@ def main(argv=None) -> int:
     if a.json:
         a.json.parent.mkdir(parents=True, exist_ok=True)
         a.json.write_text(json.dumps(result, indent=2) + "\n")
+    if a.ship:
+        print(f"shipped: {ship(a.fp32, a.int8, ok)} ({'int8' if ok else 'float32'})")
+        return 0
     return 0 if ok else 1
 
 

@@ -1,7 +1,7 @@
 """Export a trained in-betweener checkpoint to ONNX with its contract, and check ORT-vs-torch parity.
 
-    python -m training.export_onnx   # runs/moe/checkpoint.pt -> phasebetween_addon/models/phasebetween.onnx
-    python -m training.export_onnx [--run moe] [--out phasebetween_addon/models/phasebetween.onnx]
+    python -m training.export_onnx   # runs/moe/checkpoint.pt -> phasebetween_addon/models/float32/phasebetween.onnx
+    python -m training.export_onnx [--run moe] [--out phasebetween_addon/models/float32/phasebetween.onnx]
                                    [--metrics runs/moe/validation.json] [--checkpoint PATH]
 
 The graph takes raw features ``X`` (batch, INPUT.size) and returns raw outputs
@@ -13,6 +13,9 @@ checkpoint), and the sha256 of the weights (model_runtime.integrity), all under
 the names of model_runtime.contract.  Refuses to
 write a model whose onnxruntime outputs differ from torch by 1e-4 or more on
 normalised outputs of a batch of real samples.
+
+The default output is the float32 model; ``python tools/int8_gate.py --ship`` makes it, or its int8 version
+when that passes the quality gate, the shipped ``phasebetween_addon/models/phasebetween.onnx``.
 """
 from __future__ import annotations
 
@@ -29,7 +32,8 @@ from training import recipe
 from training.common import REPO, RUNS
 from training.moe import MoE, MoEConfig, n_parameters
 
-DEFAULT_OUT = REPO / "phasebetween_addon" / "models" / "phasebetween.onnx"
+SHIPPED = REPO / "phasebetween_addon" / "models" / "phasebetween.onnx"
+DEFAULT_OUT = SHIPPED.parent / "float32" / SHIPPED.name
 LICENCE = ("Non-commercial use only (CC BY-NC 4.0): trained on the Bandai Namco Research Motion Dataset "
            "by Bandai Namco Research Inc.")
 MAX_GAP_S = 10.0
@@ -145,7 +149,7 @@ def main(argv=None):
     except SystemExit:
         pass
     out = export(a.run, a.out, metrics, batch, a.checkpoint)
-    if out.resolve() == DEFAULT_OUT.resolve():
+    if out.resolve() == SHIPPED.resolve():
         from training.model_card import write_card
         print(f"export: wrote {write_card(out)}")
 

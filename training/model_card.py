@@ -9,7 +9,7 @@ import json
 import pathlib
 
 from model_runtime import contract
-from training.export_onnx import DEFAULT_OUT
+from training.export_onnx import SHIPPED
 
 
 def _table(metrics: dict) -> list[str]:
@@ -77,8 +77,12 @@ def write_card(model: pathlib.Path) -> pathlib.Path:
     lines = [
         f"# Model card: {info['name']}",
         "",
-        f"File: `{model.name}` ({model.stat().st_size / 1e6:.1f} MB, fp32 ONNX, opset 17). "
-        f"Feature fingerprint `{meta[contract.KEY_FINGERPRINT]}`.",
+        f"File: `{model.name}` ({model.stat().st_size / 1e6:.1f} MB, "
+        f"{'int8' if info.get('precision') else 'fp32'} ONNX, opset 17). "
+        f"Feature fingerprint `{meta[contract.KEY_FINGERPRINT]}`."
+        + (f" Quantized from the float32 training export (`float32/{info['quantized_from']}`): "
+           f"{info['precision']} (`training/quantize.py`; its quality gate: docs/evaluation.md §int8 model)."
+           if info.get("precision") else ""),
         "",
         "## Licence",
         "",
@@ -138,7 +142,7 @@ def write_card(model: pathlib.Path) -> pathlib.Path:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--model", type=pathlib.Path, default=DEFAULT_OUT)
+    ap.add_argument("--model", type=pathlib.Path, default=SHIPPED)
     print(write_card(ap.parse_args(argv).model))
 
 

@@ -6,7 +6,7 @@ file that differ from the script's defaults, plus the epochs and samples, which 
 override.
 
     python -m training.pipeline                  # prepare -> PAE + phases -> MoE -> fine-tune -> ONNX
-                                                 #   -> phase initializer
+                                                 #   -> phase initializer -> int8 gate -> shipped model
     python -m training.pipeline --ablation       # also the no-phase ablation at the same budget (runs/moe_nophase*)
     python -m training.pipeline --dry-run        # print the commands only
 
@@ -22,11 +22,15 @@ Steps (each its own process, so memory is returned between them):
                                                   -> ``runs/moe_ft/`` (resumes): fine-tuning with the phases as
                                                   the runtime has them (zero at a gap's start; see
                                                   ``training/samples.py``)
-5. ``python -m training.export_onnx --run moe_ft`` -> ``phasebetween_addon/models/phasebetween.onnx``
+5. ``python -m training.export_onnx --run moe_ft`` -> ``phasebetween_addon/models/float32/phasebetween.onnx``
 6. ``python -m training.phase_init --epochs 6 --samples 400000 --threads 2``
                                                   -> ``runs/phase_init/`` (resumes) and
                                                   ``phasebetween_addon/models/phase_init.onnx``: the starting
                                                   phases of a gap, predicted from its keys
+7. ``python tools/int8_gate.py --ship``             quantizes the float32 model (``training.quantize``), compares
+                                                  the two (-> ``docs/int8_gate.json``) and ships the int8 model
+                                                  if it passed, else the float32 one, as
+                                                  ``phasebetween_addon/models/phasebetween.onnx`` with its card
 
 With ``--ablation``, after step 4 and with the same settings, the no-phase ablation (gating input zeroed)
 gets the shipped model's whole budget, base run and fine-tuning, and is exported where
@@ -86,7 +90,8 @@ def commands(a) -> list[list[str]]:
     if a.skip_export:
         steps.append(init + ["--no-export"])
     else:
-        steps += [py + ["training.export_onnx", "--run", FINE_TUNE_RUN], init]
+        steps += [py + ["training.export_onnx", "--run", FINE_TUNE_RUN], init,
+                  [sys.executable, "tools/int8_gate.py", "--ship"]]
     return steps
 
 

@@ -12,6 +12,7 @@ from evaluation import int8_report
 REPO = Path(__file__).resolve().parents[2]
 GATE = REPO / "docs" / "int8_gate.json"
 SHIPPED = REPO / "phasebetween_addon" / "models" / "phasebetween.onnx"
+FLOAT32 = SHIPPED.parent / "float32" / SHIPPED.name
 
 
 def test_the_shipped_precision_follows_the_gate():
@@ -50,3 +51,24 @@ def test_the_gate_compares_models_that_start_from_the_same_phases(tmp_path):
     (int8_dir / "phase_init.onnx").write_bytes(b"another")
     with pytest.raises(SystemExit, match="same phase initializer"):
         int8_gate.same_initializer(fp32, int8)
+
+
+def test_the_shipped_model_is_the_float32_export_or_its_int8_version():
+    """The float32 training export beside it is the gate's reference: the shipped model is that export or its
+    quantization (same training metadata, same contract), and an int8 one names how it was quantized."""
+    import json as _json
+
+    from model_runtime import contract
+
+    def meta(path):
+        return {p.key: p.value for p in onnx.load(str(path), load_external_data=False).metadata_props}
+
+    shipped, fp32 = meta(SHIPPED), meta(FLOAT32)
+    info, ref = _json.loads(shipped[contract.KEY_INFO]), _json.loads(fp32[contract.KEY_INFO])
+    assert "precision" not in ref
+    assert {k: v for k, v in info.items() if k not in ("precision", "quantized_from")} == ref
+    assert shipped[contract.KEY_FINGERPRINT] == fp32[contract.KEY_FINGERPRINT]
+    gate = json.loads(GATE.read_text())
+    if gate["passes"]:
+        assert info["precision"] == gate["int8_precision"] and info["quantized_from"] == FLOAT32.name
+    assert (SHIPPED.parent / "phase_init.onnx").read_bytes() == (FLOAT32.parent / "phase_init.onnx").read_bytes()

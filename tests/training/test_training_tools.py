@@ -55,6 +55,7 @@ def test_pipeline_runs_the_steps_in_order(tmp_path, monkeypatch, capsys):
         "python -m training.export_onnx --run moe_nophase_ft --out runs/moe_nophase/nophase.onnx",
         "python -m training.export_onnx --run moe_ft",
         "python -m training.phase_init --epochs 6 --samples 400000 --threads 2",
+        "python tools/int8_gate.py --ship",
     ]
 
 
