@@ -118,10 +118,14 @@ def starting_point(path: pathlib.Path) -> tuple[dict, dict]:
         import onnx
         from onnx import numpy_helper
         m = onnx.load(str(path))
-        state = {i.name.removeprefix("model."): torch.from_numpy(numpy_helper.to_array(i).copy())
-                 for i in m.graph.initializer}
         meta = {p.key: p.value for p in m.metadata_props}
         info = json.loads(meta.get(contract.KEY_INFO, "{}"))
+        if info.get("precision"):
+            raise SystemExit(f"{path} is a quantized model ({info['precision']}); fine-tune from the float32 "
+                             f"export it was made from (phasebetween_addon/models/float32/"
+                             f"{info.get('quantized_from') or path.name})")
+        state = {i.name.removeprefix("model."): torch.from_numpy(numpy_helper.to_array(i).copy())
+                 for i in m.graph.initializer}
         stages = json.loads(meta.get(contract.KEY_RECIPE, "[]"))
         return state, {**{k: info.get(k) for k in ("epochs", "history", "training_config", "base_model")},
                        "recipe": stages}

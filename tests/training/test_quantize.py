@@ -172,3 +172,12 @@ def test_shipping_carries_out_the_verdict(tmp_path, int8_path, passes):
     card = (shipped.parent / "MODEL_CARD.md").read_text()
     assert ("int8 ONNX" in card) == passes and ("fp32 ONNX" in card) != passes
     assert "Non-commercial" in card
+
+
+def test_fine_tuning_refuses_a_quantized_model_and_names_the_float32_export(int8_path):
+    from training import train_moe
+
+    with pytest.raises(SystemExit, match="quantized model .* fine-tune from the float32 export .*float32/"):
+        train_moe.starting_point(int8_path)
+    state, info = train_moe.starting_point(FLOAT32)
+    assert "l1.W" in state and info["epochs"] == 10
