@@ -31,7 +31,7 @@ import time
 
 import numpy as np
 
-from model_runtime import GapRequest, Inbetweener, quat
+from model_runtime import Inbetweener, quat
 from model_runtime.phase_init import path_beside
 from model_runtime.skeleton import SKELETON
 
@@ -67,34 +67,18 @@ def metric_table(fp32: Inbetweener, int8: Inbetweener, limit: int | None) -> dic
 
 def _requests(n_takes: int = 24):
     """Two 120-frame gaps (near the start and in the middle) of validation takes at least 130 frames long."""
-    from training.prepare import default_out, load_prepared
+    from training.quantize import long_gaps
     names = [n.strip() for n in (REPO / "training" / "validation_split.txt").read_text().splitlines() if n.strip()]
     pick = np.random.default_rng(0).choice(len(names), n_takes, replace=False)
-    reqs = []
-    for t in load_prepared(default_out(), [names[i] for i in pick]):
-        q, h = t["std_local_rot"].astype(np.float64), t["std_world_pos"][:, 0].astype(np.float64)
-        for s in ((3, len(q) // 2 - 60) if len(q) >= 130 else ()):
-            reqs.append(GapRequest(q[s], h[s], q[s + 120], h[s + 120], 4.0))
-    return reqs
+    return long_gaps([names[i] for i in pick])
 
 
 def parity_and_drift(fp32: Inbetweener, int8: Inbetweener) -> dict:
     """Step parity on recorded rollout inputs and the rollout drift of 120-frame gaps (see module doc)."""
+    from training.quantize import recorded_fill
     reqs = _requests()
-    recorded = []
-    run = fp32.session.run
-
-    def recording(X):
-        recorded.append(np.array(X))
-        return run(X)
-
-    fp32.session.run = recording
-    try:
-        a = fp32.fill(reqs, 30.0)
-    finally:
-        fp32.session.run = run
+    a, X = recorded_fill(fp32, reqs)
     b = int8.fill(reqs, 30.0)
-    X = np.concatenate(recorded)
     y32, y8 = fp32.session.run(X), int8.session.run(X)
     y_std = np.std(y32, axis=0) + 1e-6
     err = np.abs(y8 - y32) / y_std

@@ -118,12 +118,37 @@ def layer_inputs(src: pathlib.Path, X: np.ndarray, layers=DEFAULT_LAYERS) -> dic
     return dict(zip(names, outs, strict=True))
 
 
-def calibrate(src: pathlib.Path, n_takes: int = 30, seed: int = 1, layers=DEFAULT_LAYERS) -> dict:
-    """{layer: (n, in) inputs} of the float32 model ``src`` over 120-frame gaps the runtime fills on
-    ``n_takes`` training takes (prepared data, training.prepare; the validation split is never used)."""
-    from model_runtime import GapRequest, Inbetweener
-    from training.common import validation_names
+def long_gaps(names: list[str]) -> list:
+    """Two 120-frame GapRequests (3 frames in, and in the middle) of each prepared take in ``names`` that is at
+    least 130 frames long (training.prepare's data)."""
+    from model_runtime import GapRequest
     from training.prepare import default_out, load_prepared
+
+    reqs = []
+    for t in load_prepared(default_out(), names):
+        q, h = t["std_local_rot"].astype(np.float64), t["std_world_pos"][:, 0].astype(np.float64)
+        for s in ((3, len(q) // 2 - 60) if len(q) >= 130 else ()):
+            reqs.append(GapRequest(q[s], h[s], q[s + 120], h[s + 120], 4.0))
+    return reqs
+
+
+def recorded_fill(ib, reqs: list) -> tuple[list, np.ndarray]:
+    """(the results of ``ib.fill(reqs, 30.0)``, the network inputs it ran (steps, INPUT.size))."""
+    recorded, run = [], ib.session.run
+    ib.session.run = lambda X: (recorded.append(np.array(X)), run(X))[1]
+    try:
+        results = ib.fill(reqs, 30.0)
+    finally:
+        ib.session.run = run
+    return results, np.concatenate(recorded)
+
+
+def calibrate(src: pathlib.Path, n_takes: int = 30, seed: int = 1, layers=DEFAULT_LAYERS) -> dict:
+    """{layer: (n, in) inputs} of the float32 model ``src`` over the ``long_gaps`` the runtime fills on
+    ``n_takes`` training takes (prepared data, training.prepare; the validation split is never used)."""
+    from model_runtime import Inbetweener
+    from training.common import validation_names
+    from training.prepare import default_out
 
     out = default_out()
     if not (out / "takes.json").is_file():
@@ -132,17 +157,10 @@ def calibrate(src: pathlib.Path, n_takes: int = 30, seed: int = 1, layers=DEFAUL
     val = validation_names()
     names = sorted(t["name"] for t in json.loads((out / "takes.json").read_text()) if t["name"] not in val)
     pick = [names[i] for i in np.random.default_rng(seed).choice(len(names), n_takes, replace=False)]
-    reqs = []
-    for t in load_prepared(out, pick):
-        q, h = t["std_local_rot"].astype(np.float64), t["std_world_pos"][:, 0].astype(np.float64)
-        for s in ((3, len(q) // 2 - 60) if len(q) >= 130 else ()):
-            reqs.append(GapRequest(q[s], h[s], q[s + 120], h[s + 120], 4.0))
     ib = Inbetweener.load(src, threads=1)
     ib.max_gap_s = max(ib.max_gap_s, 4.0)
-    recorded, run = [], ib.session.run
-    ib.session.run = lambda X: (recorded.append(np.array(X)), run(X))[1]
-    ib.fill(reqs, 30.0)
-    return layer_inputs(src, np.concatenate(recorded), layers)
+    _, X = recorded_fill(ib, long_gaps(pick))
+    return layer_inputs(src, X, layers)
 
 
 def _code_nodes(oh, tp, v: str, p: str, c: str) -> list:
@@ -190,7 +208,7 @@ def _int8_nodes(oh, tp, x: str, weight: str, out: str, p: str) -> list:
 
 
 def quantize_model(src: pathlib.Path, out: pathlib.Path, layers=DEFAULT_LAYERS,
-                   calibration: dict | None = None, damp: float = 0.01) -> dict:
+                   calibration: dict | None = None) -> dict:
     """Write the int8 version of the model ``src`` to ``out``; returns its info dict. With ``calibration``
     ({layer: (n, in) inputs of the layer}, ``calibrate``) the weights are rounded by GPTQ, without it to
     nearest. Raises ValueError when a layer is not in the model."""
@@ -214,7 +232,7 @@ def quantize_model(src: pathlib.Path, out: pathlib.Path, layers=DEFAULT_LAYERS,
                   "eps": np.array(1e-8, np.float32), "zero": np.array(0, np.uint8)}
         W_q, w = quantize_weights(W)
         if calibration is not None and layer in calibration:
-            W_q = gptq_round(W, row_codes(calibration[layer]), w, damp)
+            W_q = gptq_round(W, row_codes(calibration[layer]), w)
         colsum = (W_q.astype(np.float64) * w).sum(axis=0, keepdims=True).astype(np.float32)
         m.graph.initializer.remove(inits[weight])
         m.graph.initializer.extend([nh.from_array(W_q, weight + "_q"), nh.from_array(w, weight + "_scale"),

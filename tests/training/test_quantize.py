@@ -36,11 +36,7 @@ def _walk_gaps(starts, frames=60, take=WALK):
 
 def _recorded(gaps):
     """The network inputs (steps, INPUT.size) of a real float32 fill of ``gaps``."""
-    ib = Inbetweener.load(FLOAT32, threads=1)
-    rec, run = [], ib.session.run
-    ib.session.run = lambda X: (rec.append(np.array(X)), run(X))[1]
-    ib.fill(gaps, 30.0)
-    return np.concatenate(rec).astype(np.float32)
+    return quantize.recorded_fill(Inbetweener.load(FLOAT32, threads=1), gaps)[1].astype(np.float32)
 
 
 @pytest.fixture(scope="module")
