@@ -11,7 +11,7 @@ import numpy as np
 
 from . import floor as floor_heights
 from . import quat
-from .foot_lock import plan_locks
+from .foot_lock import plan_locks, unfaded
 from .kinematics import axis_angle_matrix, unit
 from .quat import cross
 from .skeleton import LEG_CHAINS, SKELETON
@@ -86,10 +86,11 @@ def knee_flexion(knee_local_rot):
     return 2.0 * np.arctan2(q[..., 2] * np.sign(q[..., 0] + (q[..., 0] == 0)), np.abs(q[..., 0]))
 
 
-def fade_sides(times, duration, fade_s, guard_frames=2, dt=1.0 / 30.0):
+def fade_sides(times, duration, fade_s, guard_frames=None, dt=1.0 / 30.0):
     """The IK's fade next to the keys, as two factors (K,), (K,) whose product is the weight: 0 on the
     ``guard_frames`` next to each key, smooth-step ramps of ``fade_s`` inside; the fade in after the start key
     and the fade out before the target key (a foot held from or onto a key replaces that key's factor)."""
+    guard_frames = GUARD_FRAMES if guard_frames is None else guard_frames
     t = np.asarray(times, np.float64)
     t_in = (guard_frames + 0.5) * dt
     t_out = duration - (guard_frames + 0.5) * dt
@@ -100,13 +101,17 @@ def fade_sides(times, duration, fade_s, guard_frames=2, dt=1.0 / 30.0):
     return s(a), s(b)
 
 
+GUARD_FRAMES = 2
+"""Generated frames next to each key that the foot IK leaves to the landing (unless a foot is held from or onto
+that key): the fade is zero there, and the eased swings reach a zero offset there."""
 KEY_PLANTED = 0.02
 """A key's foot whose lowest part is within this (m) of the floor, with the network's contact on next to the
 key, is planted there: its lock is carried on from the key's own foot (``plan_locks(start=...)``)."""
-ANCHOR_MIN_FRAMES = 16
-"""Generated frames a gap needs for the locks carried on from the keys (the fade next to the keys reaches 1
-only from there on): shorter gaps keep the fade, and stay close to the interpolation of the keys
-(docs/features.md §Short gaps), which holds a planted foot well already."""
+ANCHOR_MIN_FRAMES = 8
+"""Generated frames a gap needs for the locks carried on from the keys: shorter gaps keep the fade for those
+feet and stay close to the interpolation of the keys (docs/features.md §Short gaps), which holds a planted foot
+well already (at 5 frames, carrying the keys' feet on made L2Q worse than interpolation's; from 10 frames on it
+cuts the foot skate to a third)."""
 
 
 def apply_foot_ik(local_rot, hips_pos, contacts, times, duration, root_fwd, fade_s=0.2, threshold=0.5,
@@ -116,9 +121,11 @@ def apply_foot_ik(local_rot, hips_pos, contacts, times, duration, root_fwd, fade
     floor: canonical floor height (``floor.keys_floor``) the locked feet stand on; None: no floor.
     keys: ((local_rot (J, 4), hips (3,)) of the start key, same of the target key) or None.
 
-    Heel and toe locks and the heel pivot: :mod:`.foot_lock`. The IK fades out next to each key
-    (:func:`fade_sides`), except for a foot planted at that key (:data:`KEY_PLANTED`): it is held where the
-    key has it, from the key until its lock ends, so it does not slide into or out of the key."""
+    Heel and toe locks, the heel pivot and the swings between them: :mod:`.foot_lock`. The :data:`GUARD_FRAMES`
+    next to each key keep the network's foot, and the swings next to a key ease to it; only a lock that reaches
+    into those frames fades (:func:`fade_sides`), except for a foot planted at that key (:data:`KEY_PLANTED`):
+    it is held where the key has it, from the key until its lock ends, so it does not slide into or out of
+    the key."""
     K = len(local_rot)
     if K == 0:
         return local_rot
@@ -132,9 +139,10 @@ def apply_foot_ik(local_rot, hips_pos, contacts, times, duration, root_fwd, fade
     start, end = _planted_keys(keys, floor, foot_c, threshold) if K >= ANCHOR_MIN_FRAMES else (None, None)
     ball_y = None if floor is None else floor + floor_heights.STANCE_TOE_HEIGHT
     locks = plan_locks(hip, ankle, ball, foot_c, LEG_LENGTHS, planted_y, threshold, release, max_offset,
-                       ball_y=ball_y, start=start, end=end)
+                       ball_y=ball_y, start=start, end=end, guard=GUARD_FRAMES)
     w_in, w_out = fade_sides(times, duration, fade_s)
     w = np.where(locks.from_start, 1.0, w_in[:, None]) * np.where(locks.onto_end, 1.0, w_out[:, None])   # (K, 2)
+    w = np.where(unfaded(locks.mode, locks.from_start, locks.onto_end, GUARD_FRAMES), 1.0, w)   # eased to the keys
     targets = ankle + (locks.ankle - ankle) * w[..., None]
     turn = locks.foot_turn(w)                                                           # (K, 2, 3, 3)
     move = (np.linalg.norm(targets - ankle, axis=-1) > 1e-7) | (np.abs(locks.pitch * w) > 1e-7) | \

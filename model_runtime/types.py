@@ -76,7 +76,8 @@ class FillOptions:
     landing: bool = True                # remove the residual at both keys
     landing_window_s: float = 0.4       # ease-in length of the landing correction at each key
     ik_fade_s: float = 0.2              # foot IK fades out over this time before the target / after the start
-    ik_release: float = 0.5             # a released foot lock takes at least 1 / ik_release frames to let go
+    ik_release: float = 0.5             # a last lock moved onto the target key's foot gets there over at least
+    #                                     1 / ik_release frames (other locks let go over the swing after them)
     ik_threshold: float = 0.5           # smoothed contact above which a foot is locked
     ik_max_offset: float = 0.2          # a lock further than this (m) from the predicted foot is released
 

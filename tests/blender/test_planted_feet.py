@@ -131,9 +131,10 @@ def test_no_treadmill_step_on_other_rigs(rigify_enabled, quality_model, family):
 
 @pytest.mark.needs_model
 @pytest.mark.xfail(strict=True, reason=(
-    "known limitation: a planted foot still moves 4.3-5.0 cm on these standing-to-standing 2 m walks: the ball "
-    "slides 3-6 cm while it lands (the contact rises above 0.5 before the network's foot is slow enough to lock), "
-    "and a toe-locked foot's ankle swings with the network's foot yaw while the heel is still down"))
+    "known limitation: a planted foot still moves 1.0-3.8 cm on these standing-to-standing 2 m walks (Rigify "
+    "meta-rig 3.8, Mixamo rig 1.5, renamed training skeleton 1.0; 3.6-5.0 before locks were planted where the foot "
+    "settles): the network slides its last planted foot along the floor into the target key's place, and a lock "
+    "next to a key lets go early enough to reach the key's foot without a snap"))
 @pytest.mark.parametrize("family", FAMILIES)
 def test_planted_feet_stay_on_other_rigs(rigify_enabled, quality_model, family):
     _, _, move = _fill(family, quality_model)
